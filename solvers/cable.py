@@ -1,0 +1,142 @@
+"""Irvine's elastic catenary for one cable, vectorized, with its analytic Jacobian.
+
+Frame: the vertical plane through the winch point A and the platform point B. ``h`` (m) is
+the horizontal distance from A to B, ``v`` (m) is z_B - z_A. Unknowns per cable: ``L0`` (m,
+unstretched length), ``Fx`` (N, horizontal force exerted on the cable at B, pointing away
+from A, > 0 for a physical cable), ``Fz`` (N, vertical force at B, up positive).
+``w = mu * g`` (N/m) is the weight per unit length, ``EA`` (N) the axial stiffness.
+
+    h = Fx L0/EA + Fx/w (asinh(Fz/Fx) - asinh((Fz - w L0)/Fx))
+    v = Fz L0/EA - w L0^2/(2 EA) + (T_B - T_A)/w
+
+Every formula is written in a cancellation-free form, so it stays accurate in the rigid
+limit (w -> 0, EA -> inf), for Fx -> 0, for tiny loads and for cables hundreds of metres long:
+with c = Fz - w L0 and s = T_A T_B - Fz c (>= Fx^2, computed without cancellation),
+
+    T_B - T_A                 = w L0 (2 Fz - w L0) / (T_A + T_B)
+    asinh(a) - asinh(b)       = sign(Fx) asinh(w L0 (Fx^2 + s) / (Fx^2 (T_A + T_B)))
+
+(the second is the identity asinh(a) - asinh(b) = asinh(a sqrt(1+b^2) - b sqrt(1+a^2))).
+
+All functions take numpy arrays (broadcast together) and also :class:`solvers.interval.Interval`
+arrays, so the certificate evaluates exactly these formulas with outward rounding.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "residual",
+    "jacobian",
+    "tensions",
+    "lowest_point",
+    "shape",
+    "rigid_leg",
+]
+
+
+def _where(cond, a, b):
+    """``np.where`` that also selects between intervals (which own a ``where`` method)."""
+    if hasattr(a, "where"):
+        return a.where(cond, b)
+    return np.where(cond, a, b)
+
+
+def _mid(x):
+    return x.mid() if hasattr(x, "mid") else x
+
+
+def _core(L0, Fx, Fz, w):
+    """Shared sub-expressions: c, T_A, T_B, s = T_A T_B - Fz c (stable), Fx^2."""
+    c = Fz - w * L0
+    fx2 = Fx * Fx
+    tb = np.sqrt(fx2 + Fz * Fz)
+    ta = np.sqrt(fx2 + c * c)
+    same_sign = _mid(Fz * c) > 0
+    # For Fz c > 0, T_A T_B - Fz c cancels; (T_A T_B)^2 - (Fz c)^2 = Fx^2 (Fx^2 + c^2 + Fz^2).
+    s_stable = fx2 * (fx2 + c * c + Fz * Fz) / (ta * tb + Fz * c)
+    s = _where(same_sign, s_stable, ta * tb - Fz * c)
+    return c, fx2, ta, tb, s
+
+
+def residual(L0, Fx, Fz, h, v, w, EA):
+    """Catenary residuals ``(r_h, r_v)`` in metres: model(L0, Fx, Fz) minus (h, v)."""
+    c, fx2, ta, tb, s = _core(L0, Fx, Fz, w)
+    wl = w * L0
+    ratio = wl * (fx2 + s) / (fx2 * (ta + tb))  # >= 0, = (a - b) sqrt(...) scaled
+    d_asinh = np.sign(_mid(Fx)) * np.arcsinh(ratio)
+    r_h = Fx * L0 / EA + Fx * d_asinh / w - h
+    r_v = (Fz * L0 - 0.5 * wl * L0) / EA + L0 * (2.0 * Fz - wl) / (ta + tb) - v
+    return r_h, r_v
+
+
+def jacobian(L0, Fx, Fz, w, EA):
+    """Partial derivatives of ``(r_h, r_v)`` with respect to ``(L0, Fx, Fz)``.
+
+    Returns a tuple ``((dh_dL0, dh_dFx, dh_dFz), (dv_dL0, dv_dFx, dv_dFz))`` of arrays.
+    ``dr/dh = -1`` and ``dr/dv = -1`` are left to the caller.
+    """
+    c, fx2, ta, tb, s = _core(L0, Fx, Fz, w)
+    wl = w * L0
+    sgn = np.sign(_mid(Fx))
+    absfx = Fx * sgn
+    sum_t = ta + tb
+    ratio = wl * (fx2 + s) / (fx2 * sum_t)
+    d_asinh = sgn * np.arcsinh(ratio)
+    # q = (Fz/T_B - c/T_A)/w, without cancellation
+    q = L0 * (fx2 + s) / (sum_t * ta * tb)
+    # (1/T_B - 1/T_A)/w * (1/L0) = (w L0 - 2 Fz)/(T_A T_B (T_A + T_B))
+    cross = L0 * (wl - 2.0 * Fz) / (ta * tb * sum_t)
+    dh_dL0 = Fx / EA + absfx / ta
+    dh_dFx = L0 / EA + d_asinh / w - sgn * q
+    dh_dFz = absfx * cross
+    dv_dL0 = c * (1.0 / EA + 1.0 / ta)
+    dv_dFx = Fx * cross
+    dv_dFz = L0 / EA + q
+    return (dh_dL0, dh_dFx, dh_dFz), (dv_dL0, dv_dFx, dv_dFz)
+
+
+def tensions(L0, Fx, Fz, w):
+    """Cable tensions (N) at B and at A: ``(T_B, T_A)``."""
+    c = Fz - w * L0
+    return np.hypot(Fx, Fz), np.hypot(Fx, c)
+
+
+def lowest_point(L0, Fx, Fz, w, EA):
+    """Lowest point of the cable relative to B: ``(dh, dz)`` in metres.
+
+    ``dh`` is the horizontal distance from A to the lowest point and ``dz`` its altitude
+    minus z_B (``dz < 0`` exactly when the cable dips below B, i.e. when 0 < Fz < w L0).
+    When Fz <= 0 the lowest point is B itself (dz = 0).
+    """
+    L0, Fx, Fz = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (L0, Fx, Fz)))
+    s_low = np.clip(L0 - np.clip(Fz, 0.0, None) / w, 0.0, L0)  # arc coordinate from A
+    x_low, z_low = _point_at(s_low, L0, Fx, Fz, w, EA)
+    x_b, z_b = _point_at(L0, L0, Fx, Fz, w, EA)
+    return x_low, z_low - z_b
+
+
+def _point_at(s, L0, Fx, Fz, w, EA):
+    """Position (horizontal, vertical) relative to A of the unstretched arc coordinate s."""
+    c = Fz - w * L0  # vertical force at A
+    vs = c + w * s
+    ta = np.hypot(Fx, c)
+    ts = np.hypot(Fx, vs)
+    x = Fx * s / EA + Fx / w * (np.arcsinh(vs / Fx) - np.arcsinh(c / Fx))
+    # (ts - ta)/w = s (vs + c)/(ts + ta): no cancellation for small w
+    z = (c * s + 0.5 * w * s * s) / EA + s * (vs + c) / (ts + ta)
+    return x, z
+
+
+def shape(L0, Fx, Fz, w, EA, n: int = 200):
+    """Sampled cable profile from A to B: arrays ``(x, z)`` of shape ``(..., n)`` in metres."""
+    L0, Fx, Fz = (np.asarray(a, dtype=float)[..., None] for a in (L0, Fx, Fz))
+    s = L0 * np.linspace(0.0, 1.0, n)
+    return _point_at(s, L0, Fx, Fz, w, EA)
+
+
+def rigid_leg(L0, Fx, Fz):
+    """Rigid-limit model (E -> inf, mu -> 0): ``(h, v) = L0 (Fx, Fz) / |F|``."""
+    t = np.hypot(Fx, Fz)
+    return L0 * Fx / t, L0 * Fz / t

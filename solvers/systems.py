@@ -1,0 +1,489 @@
+"""IK, DK and mass-limit systems of N-1 robots, batched over K independent problems.
+
+Unknown vectors (one row per problem, columns named by :meth:`System.names`):
+
+- IK (inputs: pose, M):      ``u = [L0_1..N, Fx_1..N, Fz_1..N]``
+- DK (inputs: L0_1..N, M):   ``u = [x, (y,) z, Fx_1..N, Fz_1..N]``
+- mass limit (2-1, pose):    ``u = [L0_1, L0_2, Fx_1, Fx_2, Fz_1, Fz_2, M]``
+
+Residual rows: ``[r_h_1..N, r_v_1..N]`` (m, catenary of each cable), then the equilibrium of B:
+``sum_i Fx_i n_i`` (N, one row per horizontal axis; n_i is the horizontal unit vector from A_i
+towards B) and ``sum_i Fz_i + M g`` (N); the mass-limit system appends ``Fz_k`` (N).
+
+The Newton step of the IK and DK systems eliminates the per-cable 2x2 blocks and solves a
+(pose_dim x pose_dim) system by Cramer's rule, which is exact Newton on the full system and
+needs no LAPACK call per problem. Because the equilibrium equations of the IK are linear in
+the forces, Newton on the full IK system from a guess that satisfies them (any completed
+:class:`Formulation` guess) is identical to Newton on the reduced system.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import cable
+from .interval import Interval
+from .linalg import solve_small
+from .robot import G, Robot
+
+__all__ = ["System", "IKSystem", "DKSystem", "MassLimitSystem", "Formulation", "geometry"]
+
+
+def _zeros(like, shape):
+    return Interval.zeros(shape) if isinstance(like, Interval) else np.zeros(shape)
+
+
+def geometry(robot: Robot, pose):
+    """Horizontal distances ``h`` (K, N), unit vectors ``n`` (K, N, ph) and ``v`` (K, N).
+
+    ``pose`` is (K, pose_dim); ``ph = pose_dim - 1`` horizontal axes.
+    """
+    ph = robot.pose_dim - 1
+    diff = pose[:, None, :ph] - robot.horizontal_anchors[None]
+    if ph == 1:
+        h = np.sqrt(diff[..., 0] * diff[..., 0])
+    else:
+        h = np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1])
+    n = diff / h[..., None]
+    v = pose[:, None, ph] - robot.anchors[None, :, 2]
+    return h, n, v
+
+
+def _mid_of(x):
+    return x.mid() if isinstance(x, Interval) else x
+
+
+def _col(x, K):
+    """Broadcast a scalar or (K,) parameter to a (K, 1) column."""
+    return np.broadcast_to(np.asarray(x, dtype=float).reshape(-1, 1), (K, 1))
+
+
+class System:
+    """A batch of K square nonlinear systems ``F(u) = 0`` with u of shape (K, n).
+
+    Subclasses provide :meth:`residual`, :meth:`jacobian`, :meth:`take` and the scales used
+    by the convergence test; :meth:`newton_step` defaults to a dense solve.
+    """
+
+    robot: Robot
+    M: np.ndarray
+    w: np.ndarray
+    EA: np.ndarray
+
+    @property
+    def K(self) -> int:
+        return len(self.M)
+
+    def names(self) -> list[str]:
+        raise NotImplementedError
+
+    def residual(self, u):
+        raise NotImplementedError
+
+    def jacobian(self, u):
+        raise NotImplementedError
+
+    def take(self, idx) -> "System":
+        """The sub-batch of problems ``idx`` (indices or boolean mask)."""
+        raise NotImplementedError
+
+    def newton_step(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Newton step ``du`` solving ``J du = -F`` and the residual ``F(u)``."""
+        r = self.residual(u)
+        return solve_small(self.jacobian(u), -r), r
+
+    def residual_scale(self, u: np.ndarray) -> np.ndarray:
+        """Per-equation scale (K, n): the chord |A_i B| for catenary rows, forces for the rest."""
+        raise NotImplementedError
+
+    def variable_scale(self, u: np.ndarray) -> np.ndarray:
+        """Per-unknown scale (K, n) for the relative step test."""
+        raise NotImplementedError
+
+    def admissible(self, u: np.ndarray) -> np.ndarray:
+        """Physical points: every L0_i > 0 and Fx_i > 0 (K,)."""
+        raise NotImplementedError
+
+    def with_material(self, w, EA) -> "System":
+        """The same problems with per-problem cable weight ``w`` (N/m) and stiffness ``EA`` (N)."""
+        raise NotImplementedError
+
+    def scaled_residual(self, u: np.ndarray, r: np.ndarray | None = None) -> np.ndarray:
+        """Max over equations of |F| / scale (K,)."""
+        r = self.residual(u) if r is None else r
+        return np.max(np.abs(r) / self.residual_scale(u), axis=1)
+
+
+class _CableSystem(System):
+    """Shared parts of IK and DK: material per problem and the force layout."""
+
+    def __init__(self, robot: Robot, M, w=None, EA=None):
+        self.robot = robot
+        self.M = np.asarray(M, dtype=float).reshape(-1)
+        K = len(self.M)
+        self.w = _col(robot.cable.w if w is None else w, K)
+        self.EA = _col(robot.cable.EA if EA is None else EA, K)
+        self.N = robot.n_cables
+        self.ph = robot.pose_dim - 1
+
+    def _params(self, idx):
+        return dict(M=self.M[idx], w=self.w[idx, 0], EA=self.EA[idx, 0])
+
+    def _force_scale(self, Fx, Fz):
+        t = np.sqrt(Fx * Fx + Fz * Fz)
+        return t + 1e-9 * (self.M[:, None] * G + 1.0)
+
+    def _equilibrium(self, Fx, Fz, n, r):
+        N, ph = self.N, self.ph
+        for k in range(ph):
+            r[:, 2 * N + k] = _sum(Fx * n[..., k])
+        r[:, 2 * N + ph] = _sum(Fz) + self.M * G
+
+    def _residual_scale(self, h, v, Fx, Fz):
+        N = self.N
+        K = len(self.M)
+        scale = np.empty((K, 3 * N))
+        scale[:, :N] = np.sqrt(h * h + v * v)
+        scale[:, N:2 * N] = scale[:, :N]
+        scale[:, 2 * N:] = (self.M * G)[:, None] + np.sum(np.hypot(Fx, Fz), axis=1, keepdims=True)
+        return scale
+
+
+def _sum(x):
+    """Sum over the cable axis (1) for arrays and intervals."""
+    out = x[:, 0]
+    for i in range(1, x.shape[1]):
+        out = out + x[:, i]
+    return out
+
+
+class IKSystem(_CableSystem):
+    """Inverse kinematics: pose (K, pose_dim) and M (K,) -> u = [L0, Fx, Fz] (K, 3N)."""
+
+    def __init__(self, robot: Robot, pose, M, w=None, EA=None):
+        super().__init__(robot, M, w, EA)
+        self.pose = np.asarray(pose, dtype=float).reshape(len(self.M), robot.pose_dim)
+        self.h, self.n, self.v = geometry(robot, self.pose)
+
+    def names(self) -> list[str]:
+        return [f"{q}_{i + 1}" for q in ("L0", "Fx", "Fz") for i in range(self.N)]
+
+    def split(self, u):
+        N = self.N
+        return u[:, :N], u[:, N:2 * N], u[:, 2 * N:]
+
+    def take(self, idx) -> "IKSystem":
+        p = self._params(idx)
+        return IKSystem(self.robot, self.pose[idx], p["M"], p["w"], p["EA"])
+
+    def with_material(self, w, EA) -> "IKSystem":
+        return IKSystem(self.robot, self.pose, self.M, w, EA)
+
+    def residual(self, u):
+        N = self.N
+        L0, Fx, Fz = self.split(u)
+        r = _zeros(u, (u.shape[0], 3 * N))
+        r[:, :N], r[:, N:2 * N] = cable.residual(L0, Fx, Fz, self.h, self.v, self.w, self.EA)
+        self._equilibrium(Fx, Fz, self.n, r)
+        return r
+
+    def jacobian(self, u):
+        N, ph = self.N, self.ph
+        L0, Fx, Fz = self.split(u)
+        (a, b, c), (d, e, f) = cable.jacobian(L0, Fx, Fz, self.w, self.EA)
+        J = _zeros(u, (u.shape[0], 3 * N, 3 * N))
+        i = np.arange(N)
+        for rows, blocks in ((i, (a, b, c)), (N + i, (d, e, f))):
+            for col0, block in zip((0, N, 2 * N), blocks):
+                J[:, rows, col0 + i] = block
+        for k in range(ph):
+            J[:, 2 * N + k, N + i] = self.n[..., k]
+        J[:, 2 * N + ph, 2 * N + i] = 1.0
+        return J
+
+    def newton_step(self, u):
+        N, ph = self.N, self.ph
+        L0, Fx, Fz = self.split(u)
+        r_h, r_v = cable.residual(L0, Fx, Fz, self.h, self.v, self.w, self.EA)
+        (a, b, c), (d, e, f) = cable.jacobian(L0, Fx, Fz, self.w, self.EA)
+        # per cable: [b c; e f] (dFx, dFz) = -(r_h, r_v) - (a, d) dL0
+        det = b * f - c * e
+        alpha = (-r_h * f + r_v * c) / det  # dFx = alpha + beta dL0
+        beta = (-a * f + d * c) / det
+        gamma = (-r_v * b + r_h * e) / det  # dFz = gamma + eta dL0
+        eta = (-d * b + a * e) / det
+        eq_h = np.einsum("kn,knj->kj", Fx, self.n)
+        eq_v = Fz.sum(axis=1) + self.M * G
+        A = np.empty((len(u), ph + 1, N))
+        rhs = np.empty((len(u), ph + 1))
+        A[:, :ph, :] = np.swapaxes(self.n * beta[..., None], 1, 2)
+        rhs[:, :ph] = -eq_h - np.einsum("kn,knj->kj", alpha, self.n)
+        A[:, ph, :] = eta
+        rhs[:, ph] = -eq_v - gamma.sum(axis=1)
+        dL0 = solve_small(A, rhs)
+        du = np.concatenate([dL0, alpha + beta * dL0, gamma + eta * dL0], axis=1)
+        r = np.concatenate([r_h, r_v, eq_h, eq_v[:, None]], axis=1)
+        return du, r
+
+    def residual_scale(self, u):
+        _, Fx, Fz = self.split(u)
+        return self._residual_scale(self.h, self.v, Fx, Fz)
+
+    def variable_scale(self, u):
+        L0, Fx, Fz = self.split(u)
+        fs = self._force_scale(Fx, Fz)
+        return np.concatenate([np.abs(L0) + 1e-12, fs, fs], axis=1)
+
+    def admissible(self, u):
+        L0, Fx, _ = self.split(u)
+        return np.all(L0 > 0, axis=1) & np.all(Fx > 0, axis=1)
+
+
+class DKSystem(_CableSystem):
+    """Direct kinematics: L0 (K, N) and M (K,) -> u = [pose, Fx, Fz] (K, pose_dim + 2N)."""
+
+    def __init__(self, robot: Robot, L0, M, w=None, EA=None):
+        super().__init__(robot, M, w, EA)
+        self.L0 = np.asarray(L0, dtype=float).reshape(len(self.M), robot.n_cables)
+
+    def names(self) -> list[str]:
+        return self.robot.pose_names + [f"{q}_{i + 1}" for q in ("Fx", "Fz") for i in range(self.N)]
+
+    def split(self, u):
+        p, N = self.ph + 1, self.N
+        return u[:, :p], u[:, p:p + N], u[:, p + N:]
+
+    def take(self, idx) -> "DKSystem":
+        p = self._params(idx)
+        return DKSystem(self.robot, self.L0[idx], p["M"], p["w"], p["EA"])
+
+    def with_material(self, w, EA) -> "DKSystem":
+        return DKSystem(self.robot, self.L0, self.M, w, EA)
+
+    def residual(self, u):
+        N = self.N
+        pose, Fx, Fz = self.split(u)
+        h, n, v = geometry(self.robot, pose)
+        r = _zeros(u, (u.shape[0], 3 * N))
+        r[:, :N], r[:, N:2 * N] = cable.residual(self.L0, Fx, Fz, h, v, self.w, self.EA)
+        self._equilibrium(Fx, Fz, n, r)
+        return r
+
+    def _blocks(self, u):
+        pose, Fx, Fz = self.split(u)
+        h, n, v = geometry(self.robot, pose)
+        (_, b, c), (_, e, f) = cable.jacobian(self.L0, Fx, Fz, self.w, self.EA)
+        return pose, Fx, Fz, h, n, v, (b, c, e, f)
+
+    def _dn_terms(self, Fx, h, n):
+        """d(sum_i Fx_i n_i)/d(B_h) (K, ph, ph): sum_i Fx_i (I - n_i n_i^T) / h_i."""
+        ph = self.ph
+        eye = np.eye(ph)
+        out = None
+        for i in range(self.N):
+            ni = n[:, i, :]
+            term = (eye[None] - ni[:, :, None] * ni[:, None, :]) * (Fx[:, i] / h[:, i])[:, None, None]
+            out = term if out is None else out + term
+        return out
+
+    def jacobian(self, u):
+        N, ph = self.N, self.ph
+        p = ph + 1
+        pose, Fx, Fz, h, n, v, (b, c, e, f) = self._blocks(u)
+        J = _zeros(u, (u.shape[0], 3 * N, p + 2 * N))
+        i = np.arange(N)
+        for k in range(ph):
+            J[:, i, k] = -n[..., k]
+        J[:, N + i, ph] = -1.0
+        J[:, i, p + i] = b
+        J[:, i, p + N + i] = c
+        J[:, N + i, p + i] = e
+        J[:, N + i, p + N + i] = f
+        if ph == 1:
+            J[:, 2 * N, 0] = 0.0
+        else:
+            dn = self._dn_terms(Fx, h, n)
+            for k in range(ph):
+                for m in range(ph):
+                    J[:, 2 * N + k, m] = dn[:, k, m]
+        for k in range(ph):
+            J[:, 2 * N + k, p + i] = n[..., k]
+        J[:, 2 * N + ph, p + N + i] = 1.0
+        return J
+
+    def newton_step(self, u):
+        N, ph = self.N, self.ph
+        p = ph + 1
+        pose, Fx, Fz, h, n, v, (b, c, e, f) = self._blocks(u)
+        r_h, r_v = cable.residual(self.L0, Fx, Fz, h, v, self.w, self.EA)
+        # per cable: [b c; e f] (dFx, dFz) = -(r_h, r_v) + (n . dB_h, dz)
+        det = b * f - c * e
+        ax = (-r_h * f + r_v * c) / det
+        az = (-r_v * b + r_h * e) / det
+        # dFx_i = ax_i + (f n_i . dBh - c dz)/det ; dFz_i = az_i + (-e n_i . dBh + b dz)/det
+        Px = np.concatenate([(f / det)[..., None] * n, (-c / det)[..., None]], axis=2)  # (K,N,p)
+        Pz = np.concatenate([(-e / det)[..., None] * n, (b / det)[..., None]], axis=2)
+        eq_h = np.einsum("kn,knj->kj", Fx, n)
+        eq_v = Fz.sum(axis=1) + self.M * G
+        A = np.einsum("kni,knj->kij", n, Px)  # (K, ph, p)
+        if ph > 1:
+            A[:, :, :ph] += self._dn_terms(Fx, h, n)
+        rhs_h = -eq_h - np.einsum("kn,kni->ki", ax, n)
+        A_full = np.concatenate([A, Pz.sum(axis=1)[:, None, :]], axis=1)
+        rhs = np.concatenate([rhs_h, (-eq_v - az.sum(axis=1))[:, None]], axis=1)
+        dB = solve_small(A_full, rhs)
+        dFx = ax + np.einsum("knj,kj->kn", Px, dB)
+        dFz = az + np.einsum("knj,kj->kn", Pz, dB)
+        r = np.concatenate([r_h, r_v, eq_h, eq_v[:, None]], axis=1)
+        return np.concatenate([dB, dFx, dFz], axis=1), r
+
+    def residual_scale(self, u):
+        pose, Fx, Fz = self.split(u)
+        h, _, v = geometry(self.robot, pose)
+        return self._residual_scale(h, v, Fx, Fz)
+
+    def variable_scale(self, u):
+        pose, Fx, Fz = self.split(u)
+        fs = self._force_scale(Fx, Fz)
+        length = np.max(self.L0, axis=1, keepdims=True) + 1e-12
+        return np.concatenate([np.broadcast_to(length, pose.shape), fs, fs], axis=1)
+
+    def admissible(self, u):
+        pose, Fx, _ = self.split(u)
+        return np.all(Fx > 0, axis=1) & (pose[:, -1] < 0)
+
+
+class MassLimitSystem(System):
+    """2-1 mass limit S_M at given poses: IK with M unknown and Fz_k = 0 for the sagging cable.
+
+    ``u = [L0_1, L0_2, Fx_1, Fx_2, Fz_1, Fz_2, M]``; ``sagging`` (K,) is the 0-based k.
+    """
+
+    def __init__(self, robot: Robot, pose, sagging):
+        if not robot.planar:
+            raise ValueError("the mass-limit system is defined for planar 2-1 robots")
+        self.robot = robot
+        self.pose = np.asarray(pose, dtype=float).reshape(-1, 2)
+        self.sagging = np.asarray(sagging, dtype=int).reshape(-1)
+        self.M = np.zeros(len(self.pose))
+
+    def names(self) -> list[str]:
+        return full_names(self.robot, "ik") + ["M"]
+
+    def take(self, idx) -> "MassLimitSystem":
+        return MassLimitSystem(self.robot, self.pose[idx], self.sagging[idx])
+
+    def _ik(self, M) -> IKSystem:
+        return IKSystem(self.robot, self.pose, _mid_of(M))
+
+    def residual(self, u):
+        K = u.shape[0]
+        ik = self._ik(u[:, 6])
+        r = _zeros(u, (K, 7))
+        r[:, :6] = ik.residual(u[:, :6])
+        r[:, 6] = u[np.arange(K), 4 + self.sagging]
+        return r
+
+    def jacobian(self, u):
+        K = u.shape[0]
+        J = np.zeros((K, 7, 7))
+        J[:, :6, :6] = self._ik(u[:, 6]).jacobian(u[:, :6])
+        J[:, 5, 6] = G
+        J[np.arange(K), 6, 4 + self.sagging] = 1.0
+        return J
+
+    def residual_scale(self, u):
+        s = self._ik(u[:, 6]).residual_scale(u[:, :6])
+        return np.concatenate([s, s[:, -1:]], axis=1)
+
+    def variable_scale(self, u):
+        s = self._ik(u[:, 6]).variable_scale(u[:, :6])
+        return np.concatenate([s, np.abs(u[:, 6:]) + 1e-12], axis=1)
+
+    def admissible(self, u):
+        return self._ik(u[:, 6]).admissible(u[:, :6]) & (u[:, 6] > 0)
+
+
+_FORCE = re.compile(r"^(Fx|Fz)(\d+)$")
+
+
+@dataclass(frozen=True)
+class Formulation:
+    """Which unknowns a predictor outputs; the equilibrium completes the eliminated forces.
+
+    ``name`` is ``"full"`` or the kept forces joined by ``_``, e.g. ``"Fx1_Fz1_Fz2"`` (the
+    paper's first 3-1 model) or ``"Fx2_Fz1_Fz2"`` (its second). A reduced formulation keeps
+    ``N - ph`` horizontal and ``N - 1`` vertical forces (3-1: 1 and 2; 2-1: 1 and 1).
+    """
+
+    problem: str  # "ik" | "dk"
+    name: str = "full"
+
+    def kept(self, robot: Robot) -> tuple[tuple[int, ...], tuple[int, ...]]:
+        """0-based kept (Fx, Fz) cable indices."""
+        N, ph = robot.n_cables, robot.pose_dim - 1
+        if self.name == "full":
+            return tuple(range(N)), tuple(range(N))
+        fx, fz = [], []
+        for part in self.name.split("_"):
+            m = _FORCE.match(part)
+            if not m or not 1 <= int(m.group(2)) <= N:
+                raise ValueError(f"formulation {self.name!r}: bad part {part!r}")
+            (fx if m.group(1) == "Fx" else fz).append(int(m.group(2)) - 1)
+        if len(set(fx)) != N - ph or len(set(fz)) != N - 1:
+            raise ValueError(f"formulation {self.name!r} must keep {N - ph} Fx and {N - 1} Fz")
+        return tuple(sorted(set(fx))), tuple(sorted(set(fz)))
+
+    def variables(self, robot: Robot) -> list[str]:
+        """Names of the predicted unknowns, in the order of a predictor's outputs."""
+        N = robot.n_cables
+        fx, fz = self.kept(robot)
+        head = [f"L0_{i + 1}" for i in range(N)] if self.problem == "ik" else robot.pose_names
+        return head + [f"Fx_{i + 1}" for i in fx] + [f"Fz_{i + 1}" for i in fz]
+
+    def reduce(self, robot: Robot, u: np.ndarray) -> np.ndarray:
+        """Kept columns of the full unknown vectors u (K, 3N)."""
+        full = full_names(robot, self.problem)
+        return u[:, [full.index(n) for n in self.variables(robot)]]
+
+    def complete(self, robot: Robot, pred: np.ndarray, pose: np.ndarray | None, M) -> np.ndarray:
+        """Full unknown vectors (K, 3N) from predictions (K, n_vars).
+
+        ``pose`` (K, pose_dim) is the IK input (ignored for DK, whose pose is predicted).
+        Eliminated Fx come from the horizontal equilibrium at the pose, eliminated Fz from
+        the vertical one. Rows where that is singular come out NaN (Newton reports them).
+        """
+        N, ph = robot.n_cables, robot.pose_dim - 1
+        K = len(pred)
+        M = np.broadcast_to(np.asarray(M, dtype=float), (K,))
+        fx, fz = self.kept(robot)
+        head = pred[:, :N] if self.problem == "ik" else pred[:, :ph + 1]
+        pose = pose if self.problem == "ik" else head
+        Fx = np.zeros((K, N))
+        Fz = np.zeros((K, N))
+        Fx[:, fx] = pred[:, len(head[0]):len(head[0]) + len(fx)]
+        Fz[:, fz] = pred[:, len(head[0]) + len(fx):]
+        ex = [i for i in range(N) if i not in fx]
+        ez = [i for i in range(N) if i not in fz]
+        if ex:
+            _, n, _ = geometry(robot, np.asarray(pose, dtype=float))
+            rhs = -np.einsum("kn,knj->kj", Fx[:, fx], n[:, fx, :])
+            with np.errstate(all="ignore"):
+                Fx[:, ex] = solve_small(np.swapaxes(n[:, ex, :], 1, 2), rhs)
+        if ez:
+            Fz[:, ez[0]] = -M * G - Fz[:, fz].sum(axis=1)
+        return np.concatenate([head, Fx, Fz], axis=1)
+
+
+def full_names(robot: Robot, problem: str) -> list[str]:
+    """Column names of the full unknown vector of ``problem`` ("ik" | "dk")."""
+    N = robot.n_cables
+    forces = [f"{q}_{i + 1}" for q in ("Fx", "Fz") for i in range(N)]
+    if problem == "ik":
+        return [f"L0_{i + 1}" for i in range(N)] + forces
+    if problem == "dk":
+        return robot.pose_names + forces
+    raise ValueError(f"problem must be 'ik' or 'dk', got {problem!r}")
