@@ -29,6 +29,7 @@ import numpy as np
 __all__ = [
     "residual",
     "jacobian",
+    "residual_and_jacobian",
     "tensions",
     "lowest_point",
     "shape",
@@ -62,13 +63,7 @@ def _core(L0, Fx, Fz, w):
 
 def residual(L0, Fx, Fz, h, v, w, EA):
     """Catenary residuals ``(r_h, r_v)`` in metres: model(L0, Fx, Fz) minus (h, v)."""
-    c, fx2, ta, tb, s = _core(L0, Fx, Fz, w)
-    wl = w * L0
-    ratio = wl * (fx2 + s) / (fx2 * (ta + tb))  # >= 0, = (a - b) sqrt(...) scaled
-    d_asinh = np.sign(_mid(Fx)) * np.arcsinh(ratio)
-    r_h = Fx * L0 / EA + Fx * d_asinh / w - h
-    r_v = (Fz * L0 - 0.5 * wl * L0) / EA + L0 * (2.0 * Fz - wl) / (ta + tb) - v
-    return r_h, r_v
+    return _evaluate(L0, Fx, Fz, h, v, w, EA, jacobian=False)[0]
 
 
 def jacobian(L0, Fx, Fz, w, EA):
@@ -77,24 +72,36 @@ def jacobian(L0, Fx, Fz, w, EA):
     Returns a tuple ``((dh_dL0, dh_dFx, dh_dFz), (dv_dL0, dv_dFx, dv_dFz))`` of arrays.
     ``dr/dh = -1`` and ``dr/dv = -1`` are left to the caller.
     """
+    return _evaluate(L0, Fx, Fz, 0.0, 0.0, w, EA, jacobian=True)[1]
+
+
+def residual_and_jacobian(L0, Fx, Fz, h, v, w, EA):
+    """``(residual(...), jacobian(...))`` sharing their sub-expressions (one Newton step's work)."""
+    return _evaluate(L0, Fx, Fz, h, v, w, EA, jacobian=True)
+
+
+def _evaluate(L0, Fx, Fz, h, v, w, EA, jacobian: bool):
     c, fx2, ta, tb, s = _core(L0, Fx, Fz, w)
     wl = w * L0
     sgn = np.sign(_mid(Fx))
-    absfx = Fx * sgn
     sum_t = ta + tb
-    ratio = wl * (fx2 + s) / (fx2 * sum_t)
-    d_asinh = sgn * np.arcsinh(ratio)
-    # q = (Fz/T_B - c/T_A)/w, without cancellation
-    q = L0 * (fx2 + s) / (sum_t * ta * tb)
-    # (1/T_B - 1/T_A)/w * (1/L0) = (w L0 - 2 Fz)/(T_A T_B (T_A + T_B))
-    cross = L0 * (wl - 2.0 * Fz) / (ta * tb * sum_t)
-    dh_dL0 = Fx / EA + absfx / ta
-    dh_dFx = L0 / EA + d_asinh / w - sgn * q
-    dh_dFz = absfx * cross
-    dv_dL0 = c * (1.0 / EA + 1.0 / ta)
-    dv_dFx = Fx * cross
-    dv_dFz = L0 / EA + q
-    return (dh_dL0, dh_dFx, dh_dFz), (dv_dL0, dv_dFx, dv_dFz)
+    fs = fx2 + s
+    d_asinh = sgn * np.arcsinh(wl * fs / (fx2 * sum_t))  # asinh(Fz/Fx) - asinh(c/Fx)
+    inv_ea = 1.0 / EA
+    r_h = Fx * L0 * inv_ea + Fx * d_asinh / w - h
+    r_v = (Fz * L0 - 0.5 * wl * L0) * inv_ea + L0 * (2.0 * Fz - wl) / sum_t - v
+    if not jacobian:
+        return (r_h, r_v), None
+    absfx = Fx * sgn
+    tatb = ta * tb
+    q = L0 * fs / (sum_t * tatb)  # (Fz/T_B - c/T_A)/w, without cancellation
+    cross = L0 * (wl - 2.0 * Fz) / (tatb * sum_t)  # (1/T_B - 1/T_A)/w
+    l_ea = L0 * inv_ea
+    jac = (
+        (Fx * inv_ea + absfx / ta, l_ea + d_asinh / w - sgn * q, absfx * cross),
+        (c * (inv_ea + 1.0 / ta), Fx * cross, l_ea + q),
+    )
+    return (r_h, r_v), jac
 
 
 def tensions(L0, Fx, Fz, w):

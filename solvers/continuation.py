@@ -23,7 +23,8 @@ import numpy as np
 from .guesses import rigid_ik, rigid_pose
 from .newton import NewtonOptions, newton
 from .robot import Robot
-from .systems import DKSystem, IKSystem, System, geometry
+from .systems import DKSystem, IKSystem, System
+from .validate import barycentric
 
 __all__ = ["ContinuationOptions", "TrackResult", "track", "solve_ik_robust", "solve_dk_robust"]
 
@@ -35,8 +36,8 @@ class ContinuationOptions:
     corrector_iter: Newton iterations allowed per step.
     max_steps: steps per problem before it is declared failed.
     max_strain: tension cap of the admissible set, as a strain (tension / EA).
-    margin: relative distance (to the robot size) under which a DK path point counts as
-        having reached the workspace boundary.
+    margin: height (relative to the robot size) below the winch plane under which a DK
+        path point counts as having reached the boundary of the admissible set.
     """
 
     decades: float = 6.0
@@ -52,13 +53,15 @@ class ContinuationOptions:
 @dataclass
 class TrackResult:
     """x (K, n) at t = 1 where ``ok``; ``ok`` (K,); ``boundary`` (K,) the path stopped at the
-    admissible set's boundary; ``t`` (K,) last accepted parameter; ``steps`` (K,)."""
+    admissible set's boundary; ``t`` (K,) last accepted parameter; ``steps`` (K,) Newton
+    calls (continuation steps); ``iterations`` (K,) Newton iterations over all steps."""
 
     x: np.ndarray
     ok: np.ndarray
     boundary: np.ndarray
     t: np.ndarray
     steps: np.ndarray
+    iterations: np.ndarray
 
 
 def track(
@@ -80,6 +83,7 @@ def track(
     t_prev = np.zeros(K)
     dt = np.full(K, options.first_step)
     steps = np.zeros(K, dtype=int)
+    iterations = np.zeros(K, dtype=int)
     ok = np.zeros(K, dtype=bool)
     boundary = np.zeros(K, dtype=bool)
     active = np.arange(K)
@@ -95,6 +99,7 @@ def track(
         res = newton(system_at(active, tn), guess, corr)
         good = res.converged
         steps[active] += 1
+        iterations[active] += res.iterations
         acc = active[good]
         x_prev[acc], t_prev[acc] = x[acc], t[acc]
         x[acc], t[acc] = res.x[good], tn[good]
@@ -107,7 +112,7 @@ def track(
         ok[acc[(t[acc] >= 1.0) & ~boundary[acc]]] = True
         stop = ok[active] | boundary[active] | (dt[active] < options.min_step) | (steps[active] >= options.max_steps)
         active = active[~stop]
-    return TrackResult(x=x, ok=ok, boundary=boundary, t=t, steps=steps)
+    return TrackResult(x=x, ok=ok, boundary=boundary, t=t, steps=steps, iterations=iterations)
 
 
 def solve_ik_robust(system: IKSystem, options: ContinuationOptions = ContinuationOptions(),
@@ -128,33 +133,67 @@ def solve_ik_robust(system: IKSystem, options: ContinuationOptions = Continuatio
     return res
 
 
-def start_pose(robot: Robot, L0: np.ndarray, margin: float = 0.05) -> np.ndarray:
-    """A start pose for the DK homotopy: the rigid pose, clipped into the workspace.
+def start_pose(robot: Robot, L0: np.ndarray, margin: float = 0.01) -> np.ndarray:
+    """A start pose for the DK homotopy: the rigid pose with 0 to N-1 slack legs (paper IV).
 
-    ``margin`` is a fraction of the robot size kept from the vertical planes and the winch plane.
+    Candidates, in order: all legs taut (the lower sphere intersection with positive rigid
+    tensions); two taut legs (the lowest point of their circle, 3-1); one taut leg (B hanging
+    below its winch); the first whose slack legs are not longer than their chords wins.
+    The pose is then pulled into the workspace by ``margin`` (a fraction of the robot size,
+    in barycentric coordinates for 3-1) so that its IK is well posed.
     """
-    pose, _ = rigid_pose(robot, L0)
-    size = np.ptp(robot.anchors[:, :2], axis=0).max()
-    Ah = robot.horizontal_anchors
+    L0 = np.atleast_2d(L0)
+    K, N = L0.shape
+    A = robot.anchors
+    pose, found = rigid_pose(robot, L0)
     ph = robot.pose_dim - 1
+    with np.errstate(all="ignore"):
+        found &= np.all(rigid_ik(robot, pose, np.ones(K))[:, N:2 * N] > 0, axis=1)
+    for taut in _taut_sets(N):
+        B, ok = _hanging_point(A, L0, taut)
+        slack = [k for k in range(N) if k not in taut]
+        for k in slack:
+            ok &= np.linalg.norm(B - A[k], axis=1) <= L0[:, k]
+        use = ok & ~found
+        coords = B[:, [0, 2]] if robot.planar else B
+        pose[use] = coords[use]
+        found |= ok
+    size = np.ptp(A[:, :2], axis=0).max()
+    Ah = robot.horizontal_anchors
     if robot.planar:
         pose[:, 0] = np.clip(pose[:, 0], Ah[0, 0] + margin * size, Ah[1, 0] - margin * size)
     else:
-        # pull the horizontal position into the triangle shrunk towards its centroid
-        lam = _barycentric(Ah, pose[:, :ph])
-        lo = margin * 3.0
-        lam = np.clip(lam, lo, None)
-        lam /= lam.sum(axis=1, keepdims=True)
+        lam = np.clip(barycentric(robot, pose[:, :ph]), 0.0, None)
+        lam = lam / lam.sum(axis=1, keepdims=True) * (1.0 - N * margin) + margin
         pose[:, :ph] = lam @ Ah
     pose[:, ph] = np.minimum(pose[:, ph], -margin * size)
     return pose
 
 
-def _barycentric(tri: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Barycentric coordinates (K, 3) of points p (K, 2) in the triangle tri (3, 2)."""
-    T = np.stack([tri[0] - tri[2], tri[1] - tri[2]], axis=1)  # (2, 2)
-    l12 = np.linalg.solve(T, (p - tri[2]).T).T
-    return np.concatenate([l12, 1.0 - l12.sum(axis=1, keepdims=True)], axis=1)
+def _taut_sets(N: int) -> list[tuple[int, ...]]:
+    """Sets of taut legs with 1 to N-1 members, larger sets first."""
+    from itertools import combinations
+
+    return [c for n in range(N - 1, 0, -1) for c in combinations(range(N), n)]
+
+
+def _hanging_point(A: np.ndarray, L0: np.ndarray, taut: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Lowest point (K, 3) reachable with straight legs ``taut`` (1 or 2 of them) and a flag."""
+    K = len(L0)
+    if len(taut) == 1:
+        i = taut[0]
+        B = np.tile(A[i], (K, 1))
+        B[:, 2] -= L0[:, i]
+        return B, np.ones(K, dtype=bool)
+    i, j = taut
+    d = np.linalg.norm(A[j] - A[i])
+    e = (A[j] - A[i]) / d
+    a = (L0[:, i] ** 2 - L0[:, j] ** 2 + d * d) / (2 * d)  # distance from A_i to the circle centre
+    r2 = L0[:, i] ** 2 - a * a
+    ok = (r2 > 0) & (a > 0) & (a < d)  # the lowest point lies between the winches: both legs pull
+    B = A[i] + a[:, None] * e
+    B[:, 2] -= np.sqrt(np.where(ok, r2, 0.0))
+    return B, ok
 
 
 def solve_dk_robust(system: DKSystem, options: ContinuationOptions = ContinuationOptions(),
@@ -178,16 +217,10 @@ def solve_dk_robust(system: DKSystem, options: ContinuationOptions = Continuatio
     def outside(x, idx):
         s = system.take(idx)
         pose, Fx, Fz = s.split(x)
-        h, _, _ = geometry(robot, pose)
-        near_plane = pose[:, -1] > -options.margin * size
-        if robot.planar:
-            near_plane |= np.min(h, axis=1) < options.margin * size
-        else:
-            lam = _barycentric(robot.horizontal_anchors, pose[:, :2])
-            near_plane |= np.min(lam, axis=1) < options.margin
+        near_winch_plane = pose[:, -1] > -options.margin * size
         t_a = np.hypot(Fx, Fz - system.w[idx] * target[idx])
         too_taut = np.max(np.maximum(np.hypot(Fx, Fz), t_a), axis=1) > cap[idx]
-        return near_plane | too_taut
+        return near_winch_plane | too_taut
 
     res = track(at, x0, options, outside=outside, newton_options=newton_options)
     res.ok &= ik_res.ok

@@ -22,13 +22,15 @@ def solve_small(A: np.ndarray, b: np.ndarray) -> np.ndarray:
             det = a * d - bb * c
             return np.stack([(d * b[:, 0] - bb * b[:, 1]) / det, (a * b[:, 1] - c * b[:, 0]) / det], axis=1)
         if m == 3:
-            c0 = np.cross(A[:, 1, :], A[:, 2, :])
-            c1 = np.cross(A[:, 2, :], A[:, 0, :])
-            c2 = np.cross(A[:, 0, :], A[:, 1, :])
-            det = np.einsum("ki,ki->k", A[:, 0, :], c0)
-            # inverse = [c0 c1 c2] / det (columns are cofactor rows)
-            x = (c0 * b[:, :1] + c1 * b[:, 1:2] + c2 * b[:, 2:3]) / det[:, None]
-            return x
+            (a, bb, c), (d, e, f), (g, h, i) = (tuple(A[:, r, k] for k in range(3)) for r in range(3))
+            co_a, co_b, co_c = e * i - f * h, f * g - d * i, d * h - e * g
+            det = a * co_a + bb * co_b + c * co_c
+            b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+            # x = adj(A) b / det, adj(A) = transposed cofactor matrix
+            x0 = co_a * b0 + (c * h - bb * i) * b1 + (bb * f - c * e) * b2
+            x1 = co_b * b0 + (a * i - c * g) * b1 + (c * d - a * f) * b2
+            x2 = co_c * b0 + (bb * g - a * h) * b1 + (a * e - bb * d) * b2
+            return np.stack([x0, x1, x2], axis=1) / det[:, None]
     try:
         return np.linalg.solve(A, b[..., None])[..., 0]
     except np.linalg.LinAlgError:

@@ -7,6 +7,8 @@ with :meth:`System.take`), so the cost follows the number of unconverged rows.
 from __future__ import annotations
 
 import enum
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,45 +79,76 @@ class NewtonResult:
         return self.converged
 
 
-def newton(system: System, x0: np.ndarray, options: NewtonOptions = NewtonOptions()) -> NewtonResult:
+#: rows per chunk: small enough for the temporaries of a step to stay in cache (~5x faster
+#: than whole-batch arrays at K = 1e5, measured in benchmarks/solve_rate.py)
+CHUNK = 2048
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max_workers=min(4, os.cpu_count() or 1))
+    return _POOL
+
+
+def _indices(rows: np.ndarray | slice, K: int) -> np.ndarray:
+    return np.arange(K)[rows] if isinstance(rows, slice) else rows
+
+
+def newton(system: System, x0: np.ndarray, options: NewtonOptions = NewtonOptions(),
+           chunk: int = CHUNK, threads: bool = True) -> NewtonResult:
     """Run Newton from ``x0`` (K, n) on every problem of ``system``.
 
-    A problem converges when, after a step, its scaled residual is below ``tol`` and the
-    step was below ``eps``; it fails when ``max_iter`` steps do not get there, when an
-    iterate is non-finite, or (``admissible``) when the root is non-physical.
+    A problem converges when its scaled residual is below ``tol`` after a step below
+    ``eps``; it fails when ``max_iter`` steps do not get there, when an iterate is
+    non-finite, or (``admissible``) when the root is non-physical. Each iteration works on
+    the rows still running, in chunks of ``chunk`` rows (on a thread pool when ``threads``).
     """
     x = np.array(x0, dtype=float, copy=True)
     K = len(x)
     status = np.full(K, NewtonStatus.MAX_ITER, dtype=np.int8)
     iterations = np.zeros(K, dtype=np.int32)
     residual = np.full(K, np.inf)
+    last_step = np.full(K, np.inf)
+
+    def iterate(rows: np.ndarray, final: bool) -> np.ndarray:
+        """One Newton iteration on ``rows``; returns the mask of rows that keep running."""
+        with np.errstate(all="ignore"):  # per thread: errstate is thread-local
+            return _iterate(rows, final)
+
+    def _iterate(rows: np.ndarray | slice, final: bool) -> np.ndarray:
+        sub = system.take(rows)
+        xa = x[rows]
+        du, r = sub.newton_step(xa)  # r is the residual at xa
+        rn = sub.scaled_residual(xa, r)
+        residual[rows] = rn
+        finite = np.isfinite(rn) & np.all(np.isfinite(xa), axis=1)
+        done = finite & (rn < options.tol) & (last_step[rows] < options.eps)
+        idx = _indices(rows, K)
+        status[idx[done]] = NewtonStatus.CONVERGED
+        status[idx[~finite]] = NewtonStatus.NONFINITE
+        keep = finite & ~done
+        if not final:
+            last_step[rows] = np.max(np.abs(du) / sub.variable_scale(xa), axis=1)
+            x[idx[keep]] = xa[keep] + du[keep]
+            iterations[idx[keep]] += 1
+        return keep
+
     active = np.arange(K)
-    sub = system
     with np.errstate(all="ignore"):
-        bad = ~np.all(np.isfinite(x), axis=1)
-        status[bad] = NewtonStatus.NONFINITE
-        if bad.any():
-            active = active[~bad]
-            sub = system.take(active)
-        for _ in range(options.max_iter):
+        for it in range(options.max_iter + 1):
             if len(active) == 0:
                 break
-            xa = x[active]
-            du, _ = sub.newton_step(xa)
-            xn = xa + du
-            iterations[active] += 1
-            rn = sub.scaled_residual(xn)
-            step = np.max(np.abs(du) / sub.variable_scale(xn), axis=1)
-            finite = np.isfinite(rn) & np.all(np.isfinite(xn), axis=1)
-            done = finite & (rn < options.tol) & (step < options.eps)
-            x[active] = np.where(finite[:, None], xn, xa)
-            residual[active] = rn
-            status[active[done]] = NewtonStatus.CONVERGED
-            status[active[~finite]] = NewtonStatus.NONFINITE
-            keep = finite & ~done
-            if not keep.all():
-                active = active[keep]
-                sub = sub.take(keep)
+            contiguous = len(active) == active[-1] - active[0] + 1
+            parts = [slice(active[0] + i, active[0] + min(i + chunk, len(active))) if contiguous
+                     else active[i:i + chunk] for i in range(0, len(active), chunk)]
+            final = it == options.max_iter
+            if threads and len(parts) > 1:
+                keeps = list(_pool().map(lambda rows: iterate(rows, final), parts))
+            else:
+                keeps = [iterate(rows, final) for rows in parts]
+            active = np.concatenate([_indices(rows, K)[k] for rows, k in zip(parts, keeps)])
     if options.admissible:
         conv = status == NewtonStatus.CONVERGED
         if conv.any():

@@ -133,8 +133,7 @@ class _CableSystem(System):
         return dict(M=self.M[idx], w=self.w[idx, 0], EA=self.EA[idx, 0])
 
     def _force_scale(self, Fx, Fz):
-        t = np.sqrt(Fx * Fx + Fz * Fz)
-        return t + 1e-9 * (self.M[:, None] * G + 1.0)
+        return np.abs(Fx) + np.abs(Fz) + 1e-9 * (self.M[:, None] * G + 1.0)
 
     def _equilibrium(self, Fx, Fz, n, r):
         N, ph = self.N, self.ph
@@ -142,14 +141,10 @@ class _CableSystem(System):
             r[:, 2 * N + k] = _sum(Fx * n[..., k])
         r[:, 2 * N + ph] = _sum(Fz) + self.M * G
 
-    def _residual_scale(self, h, v, Fx, Fz):
-        N = self.N
-        K = len(self.M)
-        scale = np.empty((K, 3 * N))
-        scale[:, :N] = np.sqrt(h * h + v * v)
-        scale[:, N:2 * N] = scale[:, :N]
-        scale[:, 2 * N:] = (self.M * G)[:, None] + np.sum(np.hypot(Fx, Fz), axis=1, keepdims=True)
-        return scale
+    def _residual_scale(self, rho, Fx, Fz):
+        """Chords rho (K, N) for the catenary rows, M g + sum |F| for the equilibrium rows."""
+        force = (self.M * G)[:, None] + np.sum(np.abs(Fx) + np.abs(Fz), axis=1, keepdims=True)
+        return np.concatenate([rho, rho, np.broadcast_to(force, (len(rho), self.ph + 1))], axis=1)
 
 
 def _sum(x):
@@ -163,10 +158,11 @@ def _sum(x):
 class IKSystem(_CableSystem):
     """Inverse kinematics: pose (K, pose_dim) and M (K,) -> u = [L0, Fx, Fz] (K, 3N)."""
 
-    def __init__(self, robot: Robot, pose, M, w=None, EA=None):
+    def __init__(self, robot: Robot, pose, M, w=None, EA=None, _geometry=None):
         super().__init__(robot, M, w, EA)
         self.pose = np.asarray(pose, dtype=float).reshape(len(self.M), robot.pose_dim)
-        self.h, self.n, self.v = geometry(robot, self.pose)
+        self.h, self.n, self.v = geometry(robot, self.pose) if _geometry is None else _geometry
+        self.rho = np.sqrt(self.h * self.h + self.v * self.v)
 
     def names(self) -> list[str]:
         return [f"{q}_{i + 1}" for q in ("L0", "Fx", "Fz") for i in range(self.N)]
@@ -177,7 +173,8 @@ class IKSystem(_CableSystem):
 
     def take(self, idx) -> "IKSystem":
         p = self._params(idx)
-        return IKSystem(self.robot, self.pose[idx], p["M"], p["w"], p["EA"])
+        geo = (self.h[idx], self.n[idx], self.v[idx])
+        return IKSystem(self.robot, self.pose[idx], p["M"], p["w"], p["EA"], _geometry=geo)
 
     def with_material(self, w, EA) -> "IKSystem":
         return IKSystem(self.robot, self.pose, self.M, w, EA)
@@ -207,8 +204,8 @@ class IKSystem(_CableSystem):
     def newton_step(self, u):
         N, ph = self.N, self.ph
         L0, Fx, Fz = self.split(u)
-        r_h, r_v = cable.residual(L0, Fx, Fz, self.h, self.v, self.w, self.EA)
-        (a, b, c), (d, e, f) = cable.jacobian(L0, Fx, Fz, self.w, self.EA)
+        (r_h, r_v), ((a, b, c), (d, e, f)) = cable.residual_and_jacobian(
+            L0, Fx, Fz, self.h, self.v, self.w, self.EA)
         # per cable: [b c; e f] (dFx, dFz) = -(r_h, r_v) - (a, d) dL0
         det = b * f - c * e
         alpha = (-r_h * f + r_v * c) / det  # dFx = alpha + beta dL0
@@ -230,7 +227,7 @@ class IKSystem(_CableSystem):
 
     def residual_scale(self, u):
         _, Fx, Fz = self.split(u)
-        return self._residual_scale(self.h, self.v, Fx, Fz)
+        return self._residual_scale(self.rho, Fx, Fz)
 
     def variable_scale(self, u):
         L0, Fx, Fz = self.split(u)
@@ -275,8 +272,8 @@ class DKSystem(_CableSystem):
     def _blocks(self, u):
         pose, Fx, Fz = self.split(u)
         h, n, v = geometry(self.robot, pose)
-        (_, b, c), (_, e, f) = cable.jacobian(self.L0, Fx, Fz, self.w, self.EA)
-        return pose, Fx, Fz, h, n, v, (b, c, e, f)
+        r, ((_, b, c), (_, e, f)) = cable.residual_and_jacobian(self.L0, Fx, Fz, h, v, self.w, self.EA)
+        return pose, Fx, Fz, h, n, r, (b, c, e, f)
 
     def _dn_terms(self, Fx, h, n):
         """d(sum_i Fx_i n_i)/d(B_h) (K, ph, ph): sum_i Fx_i (I - n_i n_i^T) / h_i."""
@@ -292,7 +289,7 @@ class DKSystem(_CableSystem):
     def jacobian(self, u):
         N, ph = self.N, self.ph
         p = ph + 1
-        pose, Fx, Fz, h, n, v, (b, c, e, f) = self._blocks(u)
+        pose, Fx, Fz, h, n, _, (b, c, e, f) = self._blocks(u)
         J = _zeros(u, (u.shape[0], 3 * N, p + 2 * N))
         i = np.arange(N)
         for k in range(ph):
@@ -317,8 +314,7 @@ class DKSystem(_CableSystem):
     def newton_step(self, u):
         N, ph = self.N, self.ph
         p = ph + 1
-        pose, Fx, Fz, h, n, v, (b, c, e, f) = self._blocks(u)
-        r_h, r_v = cable.residual(self.L0, Fx, Fz, h, v, self.w, self.EA)
+        pose, Fx, Fz, h, n, (r_h, r_v), (b, c, e, f) = self._blocks(u)
         # per cable: [b c; e f] (dFx, dFz) = -(r_h, r_v) + (n . dB_h, dz)
         det = b * f - c * e
         ax = (-r_h * f + r_v * c) / det
@@ -343,7 +339,7 @@ class DKSystem(_CableSystem):
     def residual_scale(self, u):
         pose, Fx, Fz = self.split(u)
         h, _, v = geometry(self.robot, pose)
-        return self._residual_scale(h, v, Fx, Fz)
+        return self._residual_scale(np.sqrt(h * h + v * v), Fx, Fz)
 
     def variable_scale(self, u):
         pose, Fx, Fz = self.split(u)

@@ -1,0 +1,169 @@
+"""The ``cdpr`` command. Heavy imports (torch, hydra) happen inside the subcommands that need them."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["main"]
+
+
+class UsageError(ValueError):
+    """A user mistake reported as one line and exit code 2."""
+
+
+def _parse_sets(items: list[str]) -> dict[str, dict[str, str]]:
+    """``["newton.max_iter=20", ...]`` -> ``{"newton": {"max_iter": "20"}}``."""
+    out: dict[str, dict[str, str]] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        group, dot, field = key.partition(".")
+        if not sep or not dot:
+            raise UsageError(f"--set expects GROUP.KEY=VALUE (e.g. newton.max_iter=20), got {item!r}")
+        out.setdefault(group, {})[field] = value
+    return out
+
+
+def _apply(obj, values: dict[str, str], group: str):
+    """A copy of dataclass ``obj`` with string ``values`` converted to the fields' types."""
+    fields = {f.name: f for f in dataclasses.fields(obj)}
+    changes = {}
+    for key, value in values.items():
+        if key not in fields:
+            raise UsageError(f"--set {group}.{key}: unknown key; valid: {', '.join(sorted(fields))}")
+        kind = type(getattr(obj, key))
+        try:
+            changes[key] = value.lower() in ("1", "true", "yes") if kind is bool else kind(value)
+        except ValueError:
+            raise UsageError(f"--set {group}.{key}={value}: not a {kind.__name__}") from None
+    try:
+        return dataclasses.replace(obj, **changes)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _cmd_solve(args) -> int:
+    from solvers.continuation import ContinuationOptions
+    from solvers.problem import input_names, solution_names
+    from solvers.robot import load_robot
+    from solvers.strategy import Strategy
+
+    from .tables import read_table, write_table
+
+    sets = _parse_sets(args.set)
+    unknown_groups = set(sets) - {"newton", "continuation"}
+    if unknown_groups:
+        raise UsageError(f"--set: unknown group(s) {sorted(unknown_groups)}; valid: newton, continuation")
+    if args.strategy:
+        strategy = Strategy.load(args.strategy)
+        if strategy.problem != args.problem or strategy.robot != args.robot:
+            raise UsageError(f"{args.strategy} solves {strategy.problem} of {strategy.robot}, "
+                             f"not {args.problem} of {args.robot}")
+        robot = strategy.make_robot()
+    else:
+        robot = load_robot(args.robot, args.cable, d=args.d)
+        strategy = Strategy(problem=args.problem, robot=robot.name, cable=robot.cable.name, d=args.d)
+    strategy.newton = _apply(strategy.newton, sets.get("newton", {}), "newton")
+    continuation = _apply(ContinuationOptions(), sets.get("continuation", {}), "continuation")
+    df = read_table(args.inp)
+    need = input_names(robot, args.problem)
+    missing = [c for c in need if c not in df.columns]
+    if missing:
+        raise UsageError(f"{args.inp}: missing column(s) {missing}; {args.problem} of {robot.name} needs {need}")
+    known = set(solution_names(robot)) | {"status", "message", "newton_calls", "iterations", "guess",
+                                          "certified", "time_us", "residual"}
+    unknown = [c for c in df.columns if c not in known]
+    if unknown:
+        raise UsageError(f"{args.inp}: unknown column(s) {unknown}; {args.problem} of {robot.name} reads {need}")
+    try:
+        X = df[need].to_numpy(dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise UsageError(f"{args.inp}: non-numeric values in {need}: {exc}") from None
+    t0 = time.perf_counter()
+    result = strategy.solve(X, robot=robot, fallback=args.fallback == "robust",
+                            certify=not args.no_certify, continuation=continuation)
+    elapsed = time.perf_counter() - t0
+    write_table(result.to_frame(), args.out)
+    counts = {s: int(np.sum(result.status == s)) for s in ("ok", "failed", "invalid")}
+    print(f"{len(X)} rows in {elapsed:.3f} s: {counts['ok']} ok ({int(result.certified.sum())} certified), "
+          f"{counts['failed']} failed, {counts['invalid']} invalid -> {args.out}", file=sys.stderr)
+    return 0
+
+
+def _cmd_mass_limit(args) -> int:
+    from solvers.mass_limit import mass_at_pose, workspace_mass_limit
+    from solvers.robot import load_robot
+
+    robot = load_robot("cdpr21", args.cable, d=args.d)
+    if args.xmin is not None:
+        M_l, x, z = workspace_mass_limit(robot, args.xmin)
+        out = {"M_l": M_l, "x": x, "z": z, "d": args.d, "xmin": args.xmin}
+    else:
+        if args.x is None or args.z is None:
+            raise UsageError("mass-limit needs --x and --z (one pose) or --xmin (the workspace limit)")
+        res = mass_at_pose(robot, [[args.x, args.z]])
+        if not res.converged[0]:
+            raise UsageError(f"no mass limit found at ({args.x}, {args.z}): Newton on S_M did not converge")
+        out = {"M": float(res.M[0]), "x": args.x, "z": args.z, "d": args.d,
+               "sagging_cable": int(res.sagging[0]) + 1}
+    print(json.dumps(out) if args.json else "\n".join(f"{k} = {v}" for k, v in out.items()))
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    from .demo import run_demo
+
+    run_demo(Path(args.out))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="cdpr", description="Exact kinematics of sagging-cable CDPRs and NN sweeps")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("solve", help="solve a table of IK or DK problems")
+    s.add_argument("problem", choices=["ik", "dk"])
+    s.add_argument("--robot", required=True, help="cdpr21 | cdpr31 (conf/robot/)")
+    s.add_argument("--in", dest="inp", required=True, help="input table (.csv or .parquet)")
+    s.add_argument("--out", required=True, help="output table (.csv or .parquet)")
+    s.add_argument("--cable", default="dyneema4", help="conf/cable/ name (default dyneema4)")
+    s.add_argument("--d", type=float, default=None, help="2-1 winch distance (m)")
+    s.add_argument("--strategy", default=None, help="strategy YAML (default: S_r then the robust solver)")
+    s.add_argument("--fallback", choices=["robust", "none"], default="robust")
+    s.add_argument("--no-certify", action="store_true", help="skip the Krawczyk certificate")
+    s.add_argument("--set", action="append", default=[], metavar="GROUP.KEY=VALUE",
+                   help="override newton.{max_iter,tol,eps,admissible} or continuation.*")
+    s.set_defaults(func=_cmd_solve)
+
+    m = sub.add_parser("mass-limit", help="2-1 mass limit at a pose or over the workspace")
+    m.add_argument("--d", type=float, default=10.0)
+    m.add_argument("--x", type=float)
+    m.add_argument("--z", type=float)
+    m.add_argument("--xmin", type=float, default=None)
+    m.add_argument("--cable", default="dyneema4")
+    m.add_argument("--json", action="store_true")
+    m.set_defaults(func=_cmd_mass_limit)
+
+    d = sub.add_parser("demo", help="the main job on embedded defaults")
+    d.add_argument("--out", default="results/demo")
+    d.set_defaults(func=_cmd_demo)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ValueError as exc:  # UsageError, TableError, unknown robot/cable names of the loaders
+        print(f"cdpr: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
