@@ -114,8 +114,9 @@ def lowest_point(L0, Fx, Fz, w, EA):
     """Lowest point of the cable relative to B: ``(dh, dz)`` in metres.
 
     ``dh`` is the horizontal distance from A to the lowest point and ``dz`` its altitude
-    minus z_B (``dz < 0`` exactly when the cable dips below B, i.e. when 0 < Fz < w L0).
-    When Fz <= 0 the lowest point is B itself (dz = 0).
+    minus z_B: ``dz < 0`` exactly when Fz > 0 (the cable dips below B). When Fz <= 0 the
+    lowest point is B itself (dz = 0); when Fz >= w L0 the cable rises all the way and the
+    lowest point is A.
     """
     L0, Fx, Fz = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (L0, Fx, Fz)))
     s_low = np.clip(L0 - np.clip(Fz, 0.0, None) / w, 0.0, L0)  # arc coordinate from A

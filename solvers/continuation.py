@@ -35,7 +35,6 @@ class ContinuationOptions:
     first_step, min_step, max_step: bounds of the adaptive step in t.
     corrector_iter: Newton iterations allowed per step.
     max_steps: steps per problem before it is declared failed.
-    max_strain: tension cap of the admissible set, as a strain (tension / EA).
     margin: height (relative to the robot size) below the winch plane under which a DK
         path point counts as having reached the boundary of the admissible set.
     """
@@ -46,7 +45,6 @@ class ContinuationOptions:
     max_step: float = 0.25
     corrector_iter: int = 8
     max_steps: int = 2000
-    max_strain: float = 0.05
     margin: float = 1e-4
 
 
@@ -208,18 +206,15 @@ def solve_dk_robust(system: DKSystem, options: ContinuationOptions = Continuatio
     x0 = np.concatenate([pose0, ik_res.x[:, N:]], axis=1)
     target = system.L0
     size = np.ptp(robot.anchors[:, :2], axis=0).max()
-    cap = options.max_strain * system.EA[:, 0]
 
     def at(idx, t):
         L0 = L0s[idx] + t[:, None] * (target[idx] - L0s[idx])
-        return DKSystem(robot, L0, system.M[idx], system.w[idx, 0], system.EA[idx, 0])
+        return DKSystem(robot, L0, system.M[idx], system.w[idx, 0], system.EA[idx, 0], system.max_strain)
 
     def outside(x, idx):
-        s = system.take(idx)
-        pose, Fx, Fz = s.split(x)
-        near_winch_plane = pose[:, -1] > -options.margin * size
-        t_a = np.hypot(Fx, Fz - system.w[idx] * target[idx])
-        too_taut = np.max(np.maximum(np.hypot(Fx, Fz), t_a), axis=1) > cap[idx]
+        s = at(idx, np.ones(len(idx)))
+        near_winch_plane = x[:, robot.pose_dim - 1] > -options.margin * size
+        too_taut = s.max_tension(x) > 0.99 * system.max_strain * s.EA[:, 0]
         return near_winch_plane | too_taut
 
     res = track(at, x0, options, outside=outside, newton_options=newton_options)

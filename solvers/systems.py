@@ -29,7 +29,10 @@ from .interval import Interval
 from .linalg import solve_small
 from .robot import G, Robot
 
-__all__ = ["System", "IKSystem", "DKSystem", "MassLimitSystem", "Formulation", "geometry"]
+#: default strain cap of admissible DK roots (tension / EA)
+MAX_STRAIN = 0.05
+
+__all__ = ["MAX_STRAIN", "System", "IKSystem", "DKSystem", "MassLimitSystem", "Formulation", "geometry"]
 
 
 def _zeros(like, shape):
@@ -47,7 +50,8 @@ def geometry(robot: Robot, pose):
         h = np.sqrt(diff[..., 0] * diff[..., 0])
     else:
         h = np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1])
-    n = diff / h[..., None]
+    with np.errstate(divide="ignore", invalid="ignore"):  # h = 0 rows are invalid inputs
+        n = diff / h[..., None]
     v = pose[:, None, ph] - robot.anchors[None, :, 2]
     return h, n, v
 
@@ -240,11 +244,17 @@ class IKSystem(_CableSystem):
 
 
 class DKSystem(_CableSystem):
-    """Direct kinematics: L0 (K, N) and M (K,) -> u = [pose, Fx, Fz] (K, pose_dim + 2N)."""
+    """Direct kinematics: L0 (K, N) and M (K,) -> u = [pose, Fx, Fz] (K, pose_dim + 2N).
 
-    def __init__(self, robot: Robot, L0, M, w=None, EA=None):
+    Admissible roots have B below the winches, Fx_i > 0 and every tension at most
+    ``max_strain * EA``: past that the linear-elastic model has left its range, and lengths
+    too short to reach each other have only such (non-physical) roots.
+    """
+
+    def __init__(self, robot: Robot, L0, M, w=None, EA=None, max_strain: float = MAX_STRAIN):
         super().__init__(robot, M, w, EA)
         self.L0 = np.asarray(L0, dtype=float).reshape(len(self.M), robot.n_cables)
+        self.max_strain = max_strain
 
     def names(self) -> list[str]:
         return self.robot.pose_names + [f"{q}_{i + 1}" for q in ("Fx", "Fz") for i in range(self.N)]
@@ -255,10 +265,16 @@ class DKSystem(_CableSystem):
 
     def take(self, idx) -> "DKSystem":
         p = self._params(idx)
-        return DKSystem(self.robot, self.L0[idx], p["M"], p["w"], p["EA"])
+        return DKSystem(self.robot, self.L0[idx], p["M"], p["w"], p["EA"], self.max_strain)
 
     def with_material(self, w, EA) -> "DKSystem":
-        return DKSystem(self.robot, self.L0, self.M, w, EA)
+        return DKSystem(self.robot, self.L0, self.M, w, EA, self.max_strain)
+
+    def max_tension(self, u) -> np.ndarray:
+        """Largest tension over cables and both ends (K,), N."""
+        _, Fx, Fz = self.split(u)
+        t_a = np.hypot(Fx, Fz - self.w * self.L0)
+        return np.max(np.maximum(np.hypot(Fx, Fz), t_a), axis=1)
 
     def residual(self, u):
         N = self.N
@@ -349,7 +365,8 @@ class DKSystem(_CableSystem):
 
     def admissible(self, u):
         pose, Fx, _ = self.split(u)
-        return np.all(Fx > 0, axis=1) & (pose[:, -1] < 0)
+        taut_ok = self.max_tension(u) <= self.max_strain * self.EA[:, 0]
+        return np.all(Fx > 0, axis=1) & (pose[:, -1] < 0) & taut_ok
 
 
 class MassLimitSystem(System):

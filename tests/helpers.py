@@ -1,0 +1,51 @@
+"""Random problems over the workspaces of the physics-core issue (shared by the tests)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from solvers.robot import Robot
+from solvers.validate import barycentric
+
+
+def random_poses(robot: Robot, n: int, rng: np.random.Generator, plane_distance: float = 0.05) -> np.ndarray:
+    """3-1: inside the triangle (a quarter of them within 0.05..0.5 m of a vertical plane),
+    z in [-25, -2]; 2-1 (d = 10): x in [0.05, 9.95], z in [-5, -0.5]."""
+    if robot.planar:
+        d = robot.anchors[1, 0]
+        x = rng.uniform(0.005 * d, 0.995 * d, n)
+        return np.column_stack([x, rng.uniform(-5.0, -0.5, n)])
+    A = robot.horizontal_anchors
+    pts = []
+    while sum(len(p) for p in pts) < n:
+        xy = rng.uniform(A.min(axis=0), A.max(axis=0), (4 * n, 2))
+        lam = barycentric(robot, xy)
+        # distance to the sides: barycentric coordinate times the triangle's height on that side
+        heights = 2 * _area(A) / np.array([np.linalg.norm(A[2] - A[1]), np.linalg.norm(A[2] - A[0]), np.linalg.norm(A[1] - A[0])])
+        dist = lam * heights
+        pts.append(xy[np.all(dist >= plane_distance, axis=1)])
+    xy = np.concatenate(pts)[:n]
+    near = rng.random(n) < 0.25
+    if near.any():  # pull a quarter of them to 0.05..0.5 m from a random side
+        side = rng.integers(0, 3, near.sum())
+        target = rng.uniform(plane_distance, 0.5, near.sum())
+        lam = barycentric(robot, xy[near])
+        rows = np.arange(near.sum())
+        lam_side = target / heights[side]
+        rest = 1.0 - lam_side
+        others = lam.copy()
+        others[rows, side] = 0.0
+        others = others / others.sum(axis=1, keepdims=True) * rest[:, None]
+        others[rows, side] = lam_side
+        xy[near] = others @ A
+    return np.column_stack([xy, rng.uniform(-25.0, -2.0, n)])
+
+
+def random_masses(robot: Robot, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Log-uniform: 3-1 0.01..500 kg, 2-1 0.1..200 kg."""
+    lo, hi = (0.1, 200.0) if robot.planar else (0.01, 500.0)
+    return np.exp(rng.uniform(np.log(lo), np.log(hi), n))
+
+
+def _area(A: np.ndarray) -> float:
+    return 0.5 * abs((A[1, 0] - A[0, 0]) * (A[2, 1] - A[0, 1]) - (A[2, 0] - A[0, 0]) * (A[1, 1] - A[0, 1]))
