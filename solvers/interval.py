@@ -127,3 +127,224 @@ class Interval:
 
 def _as_interval(x) -> Interval:
     return x if isinstance(x, Interval) else Interval(x)
+
+
+
+# -- midpoint-radius ("ball") arithmetic ---------------------------------------------------
+#: unit roundoff of binary64, round to nearest
+U = 2.0 ** -53
+#: every propagated radius is multiplied by PHI = 1 + 64 u and (after products) gets ETA added
+PHI = 1.0 + 2.0 ** -47
+ETA = 2.0 ** -1071  # 8 x the smallest subnormal
+#: assumed worst error of numpy's float64 arcsinh, in ulps (numpy's tests assert 1)
+ASINH_ULPS = 16
+
+
+class Ball:
+    """Arrays of balls ``<m, r> = [m - r, m + r]``, with rigorous rounding-error bounds.
+
+    The midpoint ``m`` is the ordinary floating-point result (round to nearest), so it costs
+    one operation; the radius bounds the spread of the exact operation over the input balls
+    plus the rounding error of ``m``. Radii are computed in round to nearest too: each radius
+    expression is a sum of products of nonnegative floats with k <= 40 roundings, so its exact
+    value is at most ``fl(fl(expr) * PHI) + ETA`` (PHI = 1 + 64 u covers the factor
+    (1 - u)^-(k+1); ETA = 8 x 2^-1074 the absolute errors of the few products whose exact
+    value is subnormal, each <= 2^-1075). Sums need no ETA: the error of a floating-point sum
+    is itself a float <= u|c|, hence <= fl(u|c|). Overflow gives an infinite radius and any
+    NaN propagates; both mean "no information" and fail every certificate test.
+
+    ``r`` may carry extra *leading* axes that ``m`` lacks (``r.shape == lead + m.shape``):
+    several radii around the same midpoints evaluated in one pass, e.g. a point (radius 0)
+    and a box around it, whose floating-point midpoints are the same numbers.
+    Only what :mod:`solvers.cable` needs is implemented: ``+ - * /`` with balls and floats,
+    ``sqrt``, ``arcsinh`` (both monotonic, bounded through their derivative), ``mid`` and
+    ``where``.
+    """
+
+    __array_priority__ = 1000
+    __slots__ = ("m", "r")
+
+    def __init__(self, m, r=0.0):
+        self.m = np.asarray(m, dtype=float)
+        r = np.asarray(r, dtype=float)
+        if r.shape[r.ndim - self.m.ndim:] != self.m.shape or r.ndim < self.m.ndim:
+            r = np.broadcast_to(r, np.broadcast_shapes(r.shape, self.m.shape))
+        self.r = r
+
+    @classmethod
+    def hull(cls, iv: "Interval") -> "Ball":
+        """The smallest ball (up to rounding) enclosing an :class:`Interval`."""
+        m = 0.5 * (iv.lo + iv.hi)
+        return cls(m, np.nextafter(np.maximum(iv.hi - m, m - iv.lo), _INF))
+
+    def mid(self) -> np.ndarray:
+        return self.m
+
+    def where(self, cond, other) -> "Ball":
+        o = _as_ball(other)
+        return Ball(np.where(cond, self.m, o.m), np.where(cond, self.r, o.r))
+
+    def lo(self) -> np.ndarray:
+        """Lower bounds of the balls, rounded outward."""
+        return np.nextafter(self.m - self.r, -_INF)
+
+    def hi(self) -> np.ndarray:
+        """Upper bounds of the balls, rounded outward."""
+        return np.nextafter(self.m + self.r, _INF)
+
+    def __repr__(self) -> str:
+        return f"Ball(m={self.m!r}, r={self.r!r})"
+
+    # -- arithmetic ---------------------------------------------------------------------
+    def __neg__(self) -> "Ball":
+        return Ball(-self.m, self.r)
+
+    def __add__(self, other) -> "Ball":
+        if isinstance(other, Ball):
+            c = self.m + other.m
+            return Ball(c, _fin_add(self.r + other.r, c))
+        c = self.m + other
+        return Ball(c, _fin_add(_fresh(self.r, c), c))
+
+    __radd__ = __add__
+
+    def __sub__(self, other) -> "Ball":
+        if isinstance(other, Ball):
+            c = self.m - other.m
+            return Ball(c, _fin_add(self.r + other.r, c))
+        c = self.m - other
+        return Ball(c, _fin_add(_fresh(self.r, c), c))
+
+    def __rsub__(self, other) -> "Ball":
+        c = other - self.m
+        return Ball(c, _fin_add(_fresh(self.r, c), c))
+
+    def __mul__(self, other) -> "Ball":
+        if other is self:  # |y^2 - m^2| <= r (2|m| + r)
+            c = self.m * self.m
+            r = np.abs(self.m)
+            r *= 2.0
+            r = r + self.r
+            r *= self.r
+        elif isinstance(other, Ball):  # |xy - ab| <= ra (|b| + rb) + |a| rb
+            c = self.m * other.m
+            t = np.abs(other.m)
+            t = t + other.r
+            r = self.r * t
+            t = np.abs(self.m)
+            t = t * other.r
+            r += t
+        else:
+            c = self.m * other
+            r = self.r * np.abs(other)
+        return Ball(c, _fin_mul(r, c))
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, other) -> "Ball":
+        if isinstance(other, Ball):
+            return _div(self.m, self.r, other)
+        c = self.m / other
+        return Ball(c, _fin_mul(self.r / np.abs(other), c))
+
+    def __rtruediv__(self, other) -> "Ball":
+        return _div(np.asarray(other, dtype=float), None, self)
+
+    # -- the ufuncs the cable model calls ----------------------------------------------
+    def __array_ufunc__(self, ufunc, method, *inputs, **kwargs):
+        if method != "__call__" or kwargs:
+            return NotImplemented
+        if ufunc is np.sqrt:
+            return _sqrt(inputs[0])
+        if ufunc is np.arcsinh:
+            return _asinh(inputs[0])
+        if ufunc is np.negative:
+            return -inputs[0]
+        ops = _BALL_OPS.get(ufunc)
+        if ops is None:
+            return NotImplemented
+        a, b = inputs
+        return ops[0](a, b) if isinstance(a, Ball) else ops[1](b, a)
+
+
+_BALL_OPS = {np.add: (Ball.__add__, Ball.__radd__), np.subtract: (Ball.__sub__, Ball.__rsub__),
+             np.multiply: (Ball.__mul__, Ball.__rmul__),
+             np.true_divide: (Ball.__truediv__, Ball.__rtruediv__)}
+
+
+def _as_ball(x) -> Ball:
+    return x if isinstance(x, Ball) else Ball(x)
+
+
+def _fresh(r: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """A writable copy of the radii ``r`` broadcast to cover the midpoints ``c``."""
+    shape = np.broadcast_shapes(r.shape, c.shape)
+    return np.array(np.broadcast_to(r, shape)) if shape != r.shape else r.copy()
+
+
+def _fin_add(r: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Radius of a sum: the propagated ``r`` (a fresh array) + fl(u|c|), times PHI."""
+    t = np.abs(c)
+    t *= U
+    r += t
+    r *= PHI
+    return r
+
+
+def _fin_mul(r: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Radius after products/quotients: (``r`` (fresh) + u|c|) PHI + ETA."""
+    t = np.abs(c)
+    t *= U
+    r += t
+    r *= PHI
+    r += ETA
+    return r
+
+
+def _div(am, ar, b: Ball) -> Ball:
+    """<am, ar> / b (``ar`` None for an exact numerator). For y in b and d = |mb| - rb > 0:
+
+        |x/y - am/mb| <= ar/d + |am/mb| rb/d,   |am/mb| <= |c| (1 + u) + 2^-1075,
+
+    evaluated as ar/d + |c| (rb/d + ETA) so that no underflow error is amplified. Balls
+    with rb > |mb|/2 (q = rb/d > 1), a NaN or d <= 0 give an infinite radius."""
+    c = am / b.m
+    d = np.abs(b.m)
+    d = d - b.r
+    np.maximum(d, 0.0, out=d)
+    q = b.r / d
+    r = q + ETA
+    r = r * np.abs(c)
+    if ar is not None:
+        r = r + ar / d
+    r = _fin_mul(r, c)
+    return Ball(c, np.where(q <= 1.0, r, _INF))
+
+
+def _sqrt(a: Ball) -> Ball:
+    """For m > 0 and y >= 0 in the ball: |sqrt(y) - sqrt(m)| <= r / (sqrt(m) + sqrt(max(m - r, 0)))
+    (the denominator's computed value is within (1 + u)^3 of the exact one). IEEE sqrt is
+    correctly rounded: |c - sqrt(m)| <= u c. m <= 0 gives a NaN or infinite radius."""
+    c = np.sqrt(a.m)
+    t = a.m - a.r
+    np.maximum(t, 0.0, out=t)
+    np.sqrt(t, out=t)
+    t += c
+    return Ball(c, _fin_mul(a.r / t, c))
+
+
+def _asinh(a: Ball) -> Ball:
+    """asinh' = 1/sqrt(1 + y^2) <= 1/max(1, |y|): |asinh(y) - asinh(m)| <= r / max(1, |m| - r);
+    the midpoint errs by at most ASINH_ULPS ulps (<= 2 ASINH_ULPS u|c|, or that many
+    subnormal ulps: 4 ETA)."""
+    c = np.arcsinh(a.m)
+    t = np.abs(a.m)
+    t = t - a.r
+    np.maximum(t, 1.0, out=t)
+    r = a.r / t
+    e = np.abs(c)
+    e *= 2 * ASINH_ULPS * U
+    r += e
+    r *= PHI
+    r += 4 * ETA
+    return Ball(c, r)

@@ -114,11 +114,11 @@ def newton(system: System, x0: np.ndarray, options: NewtonOptions = NewtonOption
 
     def iterate(rows: np.ndarray, final: bool) -> np.ndarray:
         """One Newton iteration on ``rows``; returns the mask of rows that keep running."""
-        with np.errstate(all="ignore"):  # per thread: errstate is thread-local
+        with np.errstate(all="ignore"):  # in every thread: errstate is thread-local
             return _iterate(rows, final)
 
     def _iterate(rows: np.ndarray | slice, final: bool) -> np.ndarray:
-        sub = system.take(rows)
+        sub = system if isinstance(rows, slice) and rows == slice(0, K) else system.take(rows)
         xa = x[rows]
         du, r = sub.newton_step(xa)  # r is the residual at xa
         rn = sub.scaled_residual(xa, r)

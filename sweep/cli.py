@@ -150,6 +150,8 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--json", action="store_true")
     m.set_defaults(func=_cmd_mass_limit)
 
+    sub.add_parser("sweep", help="run a Hydra sweep: cdpr sweep -m experiment=NAME [hydra overrides]")
+
     d = sub.add_parser("demo", help="the main job on embedded defaults")
     d.add_argument("--out", default="results/demo")
     d.set_defaults(func=_cmd_demo)
@@ -157,6 +159,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["sweep"]:  # everything after it belongs to Hydra (-m, overrides, --help)
+        from .launch import launch
+
+        return launch(argv[1:])
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
