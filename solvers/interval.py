@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["Interval"]
+__all__ = ["Interval", "Ball", "concatenate"]
 
 _INF = np.inf
 
@@ -180,6 +180,26 @@ class Ball:
     def mid(self) -> np.ndarray:
         return self.m
 
+    @property
+    def shape(self):
+        return self.m.shape
+
+    def __getitem__(self, idx) -> "Ball":
+        """Basic/advanced indexing of the midpoints (radii without extra leading axes)."""
+        return Ball(self.m[idx], np.broadcast_to(self.r, self.m.shape)[idx])
+
+    def sum(self, axis: int) -> "Ball":
+        """Sum along ``axis``: |fl(sum m) - sum m| <= gamma_{n-1} sum |m| in any order."""
+        n = self.m.shape[axis]
+        c = np.sum(self.m, axis=axis)
+        t = np.sum(np.abs(self.m), axis=axis)
+        t *= n * U
+        r = np.sum(np.broadcast_to(self.r, self.m.shape), axis=axis)
+        r += t
+        r *= PHI
+        r += ETA
+        return Ball(c, r)
+
     def where(self, cond, other) -> "Ball":
         o = _as_ball(other)
         return Ball(np.where(cond, self.m, o.m), np.where(cond, self.r, o.r))
@@ -274,6 +294,13 @@ _BALL_OPS = {np.add: (Ball.__add__, Ball.__radd__), np.subtract: (Ball.__sub__, 
 
 def _as_ball(x) -> Ball:
     return x if isinstance(x, Ball) else Ball(x)
+
+
+def concatenate(balls, axis: int = 0) -> Ball:
+    """Balls (or float arrays, exact) without extra leading radius axes, joined along ``axis``."""
+    balls = [_as_ball(b) for b in balls]
+    return Ball(np.concatenate([b.m for b in balls], axis=axis),
+                np.concatenate([np.broadcast_to(b.r, b.m.shape) for b in balls], axis=axis))
 
 
 def _fresh(r: np.ndarray, c: np.ndarray) -> np.ndarray:

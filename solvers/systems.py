@@ -328,8 +328,7 @@ class DKSystem(_CableSystem):
         return J
 
     def newton_step(self, u):
-        N, ph = self.N, self.ph
-        p = ph + 1
+        ph = self.ph
         pose, Fx, Fz, h, n, (r_h, r_v), (b, c, e, f) = self._blocks(u)
         # per cable: [b c; e f] (dFx, dFz) = -(r_h, r_v) + (n . dB_h, dz)
         det = b * f - c * e

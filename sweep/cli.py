@@ -116,6 +116,41 @@ def _cmd_mass_limit(args) -> int:
     return 0
 
 
+def _cmd_synth(args) -> int:
+    from .synthesize import SynthOptions, install, synthesize
+
+    run_dir = Path(args.run_dir)
+    if not (run_dir / "jobs").is_dir():
+        raise UsageError(f"{run_dir}: not a sweep folder (no jobs/); run `cdpr sweep -m ...` first")
+    opts = SynthOptions(heldout_size=args.heldout_size, top_k=args.top_k, cost=args.cost,
+                        max_length=args.max_length, blocks=tuple(args.blocks) if args.blocks else None,
+                        synth_size=args.synth_size)
+    res = synthesize(run_dir, opts)
+    h = res.heldout
+    print(f"strategy: {' -> '.join(g.name for g in res.strategy.order)}")
+    print(f"synthesis set: {h['synthesis_rows']} rows, {h['synthesis_failures']} failures, "
+          f"{res.candidates} candidates ({res.evaluations} lazy sample evaluations)")
+    print(f"held-out ({h['rows']} rows, no fallback): {h['failures']} failures, mean Newton calls "
+          f"{h['mean_newton_calls']:.3f} (max {h['max_newton_calls']}), mean iterations {h['mean_iterations']:.2f}, "
+          f"{h['time_us_per_solve']:.1f} us per solve")
+    if h["failures"]:
+        print(f"the robust fallback solves {h.get('fallback_solved', 0)} of the {h['failures']} held-out failures")
+    print(f"wrote {res.path} and {run_dir / 'synth.mcap'}")
+    if args.install:
+        print(f"installed {install(res.path, args.install)}")
+    return 0
+
+
+def _cmd_mcap(args) -> int:
+    from .mcaplog import format_summary, summary
+
+    path = Path(args.file)
+    if not path.is_file():
+        raise UsageError(f"{path}: no such file")
+    print(format_summary(summary(path)))
+    return 0
+
+
 def _cmd_demo(args) -> int:
     from .demo import run_demo
 
@@ -151,6 +186,23 @@ def build_parser() -> argparse.ArgumentParser:
     m.set_defaults(func=_cmd_mass_limit)
 
     sub.add_parser("sweep", help="run a Hydra sweep: cdpr sweep -m experiment=NAME [hydra overrides]")
+
+    y = sub.add_parser("synth", help="synthesize a strategy from a finished sweep")
+    y.add_argument("run_dir", help="results/<sweep>")
+    y.add_argument("--heldout-size", type=int, default=2000)
+    y.add_argument("--synth-size", type=int, default=None, help="use only the first N synthesis rows")
+    y.add_argument("--top-k", type=int, default=9, help="models that take part in mixtures")
+    y.add_argument("--cost", choices=["iterations", "calls", "time"], default="iterations")
+    y.add_argument("--max-length", type=int, default=16)
+    y.add_argument("--blocks", nargs="+", default=None, help="mixed blocks: pose L0 Fx Fz forces Fz_2 ...")
+    y.add_argument("--install", metavar="NAME", default=None, help="also write conf/strategy/NAME.yaml")
+    y.set_defaults(func=_cmd_synth)
+
+    mc = sub.add_parser("mcap", help="MCAP logs")
+    mc_sub = mc.add_subparsers(dest="mcap_command", required=True)
+    ms = mc_sub.add_parser("summary", help="topics, message counts and time range of a file")
+    ms.add_argument("file")
+    ms.set_defaults(func=_cmd_mcap)
 
     d = sub.add_parser("demo", help="the main job on embedded defaults")
     d.add_argument("--out", default="results/demo")

@@ -17,6 +17,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from .space import ACTIVATIONS, check_activation
+
 __all__ = [
     "ACTIVATIONS",
     "activation",
@@ -37,17 +39,12 @@ _ACTIVATIONS: dict[str, Callable[[], nn.Module]] = {
     "tanh": nn.Tanh,
     "sigmoid": nn.Sigmoid,
 }
-ACTIVATIONS: tuple[str, ...] = tuple(_ACTIVATIONS)
-
-
-def _check_activation(name: str) -> None:
-    if name not in _ACTIVATIONS:
-        raise ValueError(f"unknown activation {name!r}; valid names: {', '.join(ACTIVATIONS)}")
+assert tuple(_ACTIVATIONS) == ACTIVATIONS, "torch and numpy activations must match"
 
 
 def activation(name: str) -> nn.Module:
     """A fresh torch module for the canonical activation ``name`` (ValueError on other names)."""
-    _check_activation(name)
+    check_activation(name)
     return _ACTIVATIONS[name]()
 
 
@@ -72,7 +69,7 @@ class MLPSpec:
         if not self.activations:
             raise ValueError("MLPSpec.activations must name at least one hidden layer")
         for name in self.activations:
-            _check_activation(name)
+            check_activation(name)
 
     @property
     def depth(self) -> int:

@@ -14,18 +14,12 @@ import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+from solvers.predictors import ACTIVATIONS as _NUMPY_ACTIVATIONS
+
 __all__ = ["ACTIVATIONS", "MODES", "Architecture", "Space", "check_activation"]
 
-#: Canonical activation names (the trainer maps them onto torch modules).
-ACTIVATIONS: tuple[str, ...] = (
-    "relu",
-    "leaky_relu",
-    "celu",
-    "elu",
-    "softplus",
-    "tanh",
-    "sigmoid",
-)
+#: Canonical activation names (solvers.predictors runs them in numpy, sweep.models in torch).
+ACTIVATIONS: tuple[str, ...] = tuple(_NUMPY_ACTIVATIONS)
 
 #: ``product``: every ordered per-layer combination; ``same``: one activation for all layers;
 #: ``explicit``: the listed combinations only.

@@ -132,32 +132,55 @@ class GreedySynthesizer:
 
     max_length: at most this many guesses in the order.
     improve: run the local-improvement pass.
+    probe: when more than ``probe`` samples remain, every candidate is first scored on a
+        random ``probe`` of them and only the ``shortlist`` best (plus ties with no probe
+        success excluded) are scored on all remaining samples; None scores all exactly.
+    shortlist: candidates scored exactly per step in probe mode.
+    seed: seeds the probe draws.
     on_step: called with each step's record (e.g. to log it to MCAP).
     """
 
     max_length: int = 16
     improve: bool = True
+    probe: int | None = 256
+    shortlist: int = 8
+    seed: int = 0
     on_step: Callable[[dict], None] | None = None
     order_: list[int] = field(default_factory=list, init=False)
 
+    def _ratios(self, source: OutcomeSource, candidates: list[int], samples: np.ndarray) -> dict[int, tuple[float, int, float]]:
+        """``{c: (newly solved per unit cost, newly solved, cost)}`` on ``samples``."""
+        out = {}
+        for c in candidates:
+            ok, cost = source.outcomes(c, samples)
+            new, total = int(ok.sum()), float(cost.sum())
+            if new:
+                out[c] = (new / max(total, 1e-12), new, total)
+        return out
+
+    def _choose(self, source: OutcomeSource, open_: list[int], remaining: np.ndarray,
+                rng: np.random.Generator) -> tuple[int | None, int, float]:
+        """The greedy choice on ``remaining``: (candidate, newly solved, cost)."""
+        if self.probe is not None and len(remaining) > self.probe:
+            probe = rng.choice(remaining, self.probe, replace=False)
+            rough = self._ratios(source, open_, probe)
+            open_ = sorted(rough, key=lambda c: -rough[c][0])[:self.shortlist]
+        exact = self._ratios(source, open_, remaining)
+        if not exact:
+            return None, 0, 0.0
+        best = max(exact, key=lambda c: (exact[c][0], -c))
+        return best, exact[best][1], exact[best][2]
+
     def fit(self, source: OutcomeSource) -> "GreedySynthesizer":
         names = source.names()
+        rng = np.random.default_rng(self.seed)
         remaining = np.arange(source.n_samples)
         order: list[int] = []
         steps = []
         total = 0.0
         while len(remaining) and len(order) < self.max_length:
-            best, best_ratio, best_new, best_cost = None, 0.0, 0, 0.0
-            for c in range(len(names)):
-                if c in order:
-                    continue
-                ok, cost = source.outcomes(c, remaining)
-                new = int(ok.sum())
-                if new == 0:
-                    continue
-                ratio = new / max(float(cost.sum()), 1e-12)
-                if ratio > best_ratio:
-                    best, best_ratio, best_new, best_cost = c, ratio, new, float(cost.sum())
+            open_ = [c for c in range(len(names)) if c not in order]
+            best, best_new, best_cost = self._choose(source, open_, remaining, rng)
             if best is None:
                 break
             ok, _ = source.outcomes(best, remaining)

@@ -11,11 +11,9 @@ import hashlib
 import io
 import math
 import os
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -24,7 +22,11 @@ from tqdm.auto import tqdm
 
 from solvers.predictors import artifact_arrays, mlp_forward
 
+from .jobs import atomic_write_bytes
 from .models import MLPSpec, StackedMLP
+
+#: fused Adam (one kernel for the whole stack, ~8x faster here) exists on CPU from torch 2.4
+_FUSED_ADAM = tuple(int(p) for p in torch.__version__.split("+")[0].split(".")[:2]) >= (2, 4)
 
 __all__ = [
     "TrainConfig",
@@ -109,7 +111,7 @@ class _Stack:
     def __init__(self, indices: list[int], specs: Sequence[MLPSpec], seeds: Sequence[int], cfg: TrainConfig) -> None:
         self.indices = indices
         self.net = StackedMLP([specs[i] for i in indices], [seeds[i] for i in indices]).to(cfg.device)
-        self.opt = torch.optim.Adam(self.net.parameters(), lr=cfg.lr, fused=True)
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=cfg.lr, fused=_FUSED_ADAM)
         self.gens = [shuffle_generator(seeds[i]) for i in indices]
         self.seconds = 0.0
 
@@ -208,22 +210,6 @@ def train_many(
     return [trained[m] for m in range(len(specs))]
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` (parent folders created) via a temporary file beside it and os.replace."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-
-
 def save_artifact(path: str | os.PathLike[str], model: TrainedModel, meta: dict[str, Any]) -> str:
     """Write ``model`` with the JSON-able ``meta`` as a ``cdpr-mlp/1`` ``.npz`` (see
     :mod:`solvers.predictors`), atomically; returns the hex sha256 of the file's bytes."""
@@ -233,5 +219,5 @@ def save_artifact(path: str | os.PathLike[str], model: TrainedModel, meta: dict[
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     data = buf.getvalue()
-    _write_atomic(Path(path), data)
+    atomic_write_bytes(path, data)
     return hashlib.sha256(data).hexdigest()

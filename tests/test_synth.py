@@ -94,8 +94,8 @@ def test_lazy_outcomes_only_evaluate_remaining_samples():
     source.preset(0, np.arange(S) % 3 == 0, np.ones(S))
     synth = GreedySynthesizer(improve=False).fit(source)
     assert synth.failures_ == 0 and synth.names_ == ["third", "rest"]
-    # candidate 1 was evaluated once on every sample in step 1 (it competed), never again
-    assert calls == [(1, S)] and source.evaluations == S
+    # candidate 1 was evaluated at most once per sample (probe, then the rest), never again
+    assert all(c == 1 for c, _ in calls) and sum(n for _, n in calls) == S and source.evaluations == S
 
 
 def test_steps_are_reported():
@@ -105,3 +105,16 @@ def test_steps_are_reported():
     assert [r["candidate"] for r in records] == ["a", "b"]
     assert records[-1]["cumulative_failures"] == 0
     assert set(records[0]) == {"step", "candidate", "newly_solved", "cumulative_failures", "expected_cost"}
+
+
+def test_probe_mode_matches_exact_greedy_on_a_large_instance():
+    rng = np.random.default_rng(7)
+    C, S = 30, 5000
+    rates = rng.uniform(0.02, 0.9, (C, 1))
+    success = rng.random((C, S)) < rates
+    cost = rng.integers(2, 30, (C, S)).astype(float)
+    source = MatrixOutcomes([f"c{i}" for i in range(C)], success, cost)
+    exact = GreedySynthesizer(probe=None, improve=False).fit(source)
+    probed = GreedySynthesizer(probe=512, shortlist=8, improve=False).fit(source)
+    assert probed.failures_ == exact.failures_
+    assert probed.total_cost_ <= 1.02 * exact.total_cost_

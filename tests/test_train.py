@@ -109,7 +109,7 @@ def test_activation_registry():
     assert set(predictors.ACTIVATIONS) == set(ACTIVATIONS)
     for name in ACTIVATIONS:
         assert repr(activation(name)) == repr(TORCH_ACTIVATIONS[name]())
-    with pytest.raises(ValueError, match="valid names: relu, leaky_relu"):
+    with pytest.raises(ValueError, match="expected one of relu, leaky_relu"):
         activation("ReLU")
     with pytest.raises(ValueError, match="unknown activation 'lrelu'"):
         MLPSpec(4, 6, activations=("relu", "lrelu"))
