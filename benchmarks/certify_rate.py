@@ -3,10 +3,11 @@
     python benchmarks/certify_rate.py [--sizes 10000 100000] [--repeat 3] [--robot cdpr31]
 
 For each problem and batch size: the Newton solve from S_r (``solvers.guesses.rigid_ik`` /
-``rigid_dk`` + ``solvers.newton.newton`` on ``IKSystem`` / ``DKSystem``), the certification
-(``solvers.certify.krawczyk``) of its converged rows, and their ratio. Every figure is the best
-of ``repeat`` runs and both are measured in the same run, interleaved, so the ratio is
-meaningful even when the machine is shared (absolute times are not).
+``rigid_dk`` + ``solvers.newton.newton`` on ``IKSystem`` / ``DKSystem``, its thread pool
+included), the certification (``solvers.certify.krawczyk``, threads too) of its converged rows,
+and their ratio (the target: <= 0.5 for the 3-1 IK). Every figure is the best of ``repeat``
+runs, Newton and certification interleaved in the same runs, so the ratio stays meaningful on
+a shared machine where absolute times are not. DK batches are the converged IK rows' L0.
 Random problems as in tests/helpers.py (3-1: inside the triangle incl. poses 0.05 m from the
 vertical planes, z in [-25, -2], M log-uniform in [0.01, 500] kg; DK: the L0 of those IK roots).
 """
@@ -45,7 +46,7 @@ def main() -> None:
     L0 = ik_all.x[:, :robot.n_cables]
     print(f"robot {robot.name}, eps {opts.eps:g}; best of {args.repeat}, newton and certify interleaved")
     print(f"{'problem':<7} {'batch':>7} {'newton s':>9} {'us/row':>7} {'conv':>7} {'certify s':>9} "
-          f"{'us/row':>7} {'certified':>9} {'cert/newton':>11}")
+          f"{'us/conv':>7} {'certified':>9} {'cert/newton':>11}")
     for problem in ("ik", "dk"):
         for size in args.sizes:
             if problem == "ik":
@@ -67,7 +68,8 @@ def main() -> None:
                 t_cert = min(t_cert, time.perf_counter() - t0)
             K = system.K
             print(f"{problem:<7} {K:>7} {t_newton:>9.3f} {t_newton / K * 1e6:>7.2f} {len(conv):>7} "
-                  f"{t_cert:>9.3f} {t_cert / K * 1e6:>7.2f} {cert.mean():>9.2%} {t_cert / t_newton:>11.2f}")
+                  f"{t_cert:>9.3f} {t_cert / max(len(conv), 1) * 1e6:>7.2f} {cert.mean():>9.2%} "
+                  f"{t_cert / t_newton:>11.2f}")
 
 
 if __name__ == "__main__":

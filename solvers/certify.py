@@ -4,67 +4,73 @@ For a box X = [x - r, x + r] and any real matrix Y, Krawczyk's operator
 
     K(X) = x - Y F(x) + (I - Y J(X)) (X - x)
 
-satisfies: K(X) inside the interior of X  =>  F has exactly one root in X. It is enough that,
-componentwise,
+satisfies: K(X) inside the interior of X  =>  F has exactly one root in X (and Y and every
+J(y), y in X, are nonsingular). It is enough that, componentwise,
 
     |Y F(x)| + |I - Y J(X)| r  <  r,
 
-where F(x) is enclosed at the point and J(X) over the whole box. The box radius is
-``eps * variable_scale(x)`` per unknown, i.e. the Newton step threshold; the box is the exact
-real set [x - r, x + r] (a ball needs no rounding of its endpoints).
+with F(x) enclosed at the point and J(X) enclosing J(y) for every y in X. The box radius is
+``eps * variable_scale(x)`` per unknown, i.e. the Newton step threshold; the box is exactly the
+real set [x - r, x + r] (a ball <x, r> needs no rounding of its endpoints).
 
-IK and DK systems (:class:`~solvers.systems.IKSystem`, :class:`~solvers.systems.DKSystem`
-with N = pose_dim cables, i.e. 2-1 and 3-1) take a structured path, in chunks of ``CHUNK``
-rows on a thread pool:
+IK and DK systems (:class:`~solvers.systems.IKSystem`, :class:`~solvers.systems.DKSystem` with
+N = pose_dim cables: 2-1 and 3-1) take a structured path, in chunks of ``CHUNK`` rows on a
+thread pool:
 
-- F(x) and J(X) come from the model's own formulas (:mod:`solvers.cable`) evaluated in
-  midpoint-radius arithmetic (:class:`~solvers.interval.Ball`), which costs a few float
-  operations per operation for boxes this small. Only the entries that depend on the
-  unknowns are evaluated so: the per-cable catenary derivatives (and, for the DK, the
-  pose-dependent geometry); the constant equilibrium coefficients are exact float data.
-  Parameters (w, EA, M g) enter as exact reals (1/EA and M g are enclosed, not rounded).
-- Y is an approximate inverse of J(x) built from the same block elimination as the Newton
-  step (per-cable 2x2 blocks, then a pose_dim x pose_dim system): no LAPACK call per row.
-  Its accuracy does not matter for rigour: the test measures C = I - Y Jm.
-- With J(X) in <Jm, Jr> and F(x) in <fm, fr>,
+- F(x) and J(X) are the model's own formulas (:mod:`solvers.cable`, and the geometry and
+  equilibrium of :mod:`solvers.systems`) evaluated in midpoint-radius arithmetic
+  (:class:`~solvers.interval.Ball`): a few float operations per operation, no min/max of
+  four products, no ``nextafter``. Only the nonzero blocks of J are evaluated: the per-cable
+  catenary derivatives and, for the DK, the pose-dependent geometry; the other entries are
+  exact (0, +-1, and the IK's horizontal unit vectors, which are float data of the system).
+  The data w, EA and M enter as exact reals: 1/EA and M g are enclosed, not rounded. A finite
+  enclosure of J(X) also proves F smooth on X (every denominator of the formulas, e.g. Fx^2,
+  T_A, T_B and the DK's h, is bounded away from 0 on X, so sign(Fx) is constant there).
+- Y is an approximate inverse of J(x) by the block elimination of the Newton step (per-cable
+  2x2 blocks, then the pose_dim x pose_dim Schur system by the adjugate): no LAPACK call per
+  row. Its accuracy is not trusted: the test measures I - Y Jm.
+- With J(X) in <Jm, Jr> and F(x) in <fm, fr> (balls), and Y the float matrix,
 
       |Y F(x)|       <= |fl(Y fm)| + |Y| (fr + g |fm|)
-      |I - Y J(X)| r <= |fl(I - Y Jm)| r / (1 - u) + |Y| (Jr r + g |Jm| r)
+      |I - Y J(X)| r <= |fl(I - Y Jm)| r / (1 - u) + |Y| ((Jr + g |Jm|) r)
 
-  with g = gamma_{n+1} (the a-priori error bound of a floating-point dot product of length
-  n, in any summation order, FMA or not). The right-hand side is a sum of products of
-  nonnegative floats with fewer than 8000 roundings, so its exact value is below the computed
-  one times SAFE = 1 + 2^-40, plus TINY = 1e-200 for underflowing products (valid when
-  |Y| and r are below BIG = 1e100, which is checked).
+  where g = (n + 2) u >= gamma_{n+1} bounds the error of a floating-point dot product of
+  length n in any summation order, with or without FMA (the products are numpy matmuls). The
+  right-hand side is a sum of products of nonnegative floats with fewer than 8000 roundings
+  (1/(1 - u) included), so its exact value is below the computed one times SAFE = 1 + 2^-40,
+  plus TINY = 1e-200 for products that underflow (each off by <= 2^-1075, times at most
+  |Y| r < BIG^2: |Y| and r below BIG = 1e50 are checked).
 
-Other systems take the dense path: :class:`~solvers.interval.Interval` evaluation of
+Other systems take the dense path: :class:`~solvers.interval.Interval` evaluations of
 ``system.residual`` / ``system.jacobian`` and a LAPACK inverse per row.
 
-Rounding-error bounds assume IEEE binary64 in round to nearest with gradual underflow;
+All bounds assume IEEE binary64 in round to nearest with gradual underflow;
 :func:`krawczyk` checks that environment and certifies nothing where it does not hold.
 """
 
 from __future__ import annotations
 
 import os
+import threading
 import warnings
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
 from . import cable
-from .interval import Ball, Interval, U, concatenate
+from .interval import Ball, Interval, U
 from .robot import G
 from .systems import DKSystem, IKSystem, System
 
-__all__ = ["krawczyk", "CHUNK"]
+__all__ = ["krawczyk", "enclosures", "CHUNK"]
 
-#: rows per chunk: the temporaries of a chunk stay in cache (see benchmarks/certify_rate.py)
+#: rows per chunk: the Ball temporaries (chunk x N floats) stay in cache
 CHUNK = 2048
 SAFE = 1.0 + 2.0 ** -40
 TINY = 1e-200
-BIG = 1e100
+BIG = 1e50
 _POOL: ThreadPoolExecutor | None = None
+_TLS = threading.local()
 
 
 def _pool() -> ThreadPoolExecutor:
@@ -107,186 +113,286 @@ def krawczyk(system: System, x: np.ndarray, eps: float, chunk: int = CHUNK,
         warnings.warn("floating-point environment is not round-to-nearest with gradual underflow: "
                       "nothing is certified", RuntimeWarning, stacklevel=2)
         return out
-    kernel = _structured_kernel(system)
-    if kernel is None:
+    parts = _structured_parts(system)
+    if parts is None:
         return _krawczyk_dense(system, x, eps)
     with np.errstate(all="ignore"):
         r = eps * system.variable_scale(x)
-    parts = [slice(i, min(i + chunk, K)) for i in range(0, K, chunk)]
 
     def run(rows: slice) -> None:
         with np.errstate(all="ignore"):  # errstate is thread-local
-            out[rows] = kernel(rows, x[rows], r[rows])
+            out[rows] = _test(*parts(system, rows, x[rows], r[rows]), r[rows])
 
-    if threads and len(parts) > 1:
-        list(_pool().map(run, parts))
+    chunks = [slice(i, min(i + chunk, K)) for i in range(0, K, chunk)]
+    if threads and len(chunks) > 1:
+        list(_pool().map(run, chunks))
     else:
-        for rows in parts:
+        for rows in chunks:
             run(rows)
     return out
 
 
 # -- the structured path (IK, DK) ------------------------------------------------------------
-def _structured_kernel(system: System):
-    """A function (rows, x, r) -> certified (k,) for IK/DK systems with N = pose_dim, else None."""
-    if isinstance(system, (IKSystem, DKSystem)) and type(system) in (IKSystem, DKSystem) \
-            and system.N == system.ph + 1:
-        parts = _ik_parts if isinstance(system, IKSystem) else _dk_parts
-        return lambda rows, x, r: _test(*parts(system, rows, x, r), r)
+def _structured_parts(system: System):
+    """The evaluation of F(x), J(X) for IK/DK systems with N = pose_dim cables, else None."""
+    if type(system) in (IKSystem, DKSystem) and system.N == system.ph + 1:
+        return _ik_parts if type(system) is IKSystem else _dk_parts
     return None
 
 
 def _material(system, rows) -> tuple[Ball, Ball, Ball]:
-    """w, EA (k, 1) as exact point balls and M g (k,) enclosed."""
-    return Ball(system.w[rows]), Ball(system.EA[rows]), Ball(system.M[rows]) * G
+    """w, EA (k, N) as exact balls and M g (k,) enclosed. The per-cable copies of w and EA
+    are contiguous: numpy's loops are several times slower on a broadcast (k, 1) operand."""
+    N = system.N
+    return (Ball(np.repeat(system.w[rows], N, axis=1)), Ball(np.repeat(system.EA[rows], N, axis=1)),
+            Ball(system.M[rows]) * G)
 
 
-def _ik_parts(system: IKSystem, rows, x, r):
-    """F(x) at the point and the blocks of J(X) over the box for IK rows (see :func:`_test`)."""
+def _cols(x, a, b):
+    """Contiguous copy of columns a:b (strided (k, N) views make numpy loop over N)."""
+    return np.ascontiguousarray(x[:, a:b])
+
+
+def _dot_exact(x: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """sum_i x_i n_ij for exact floats x (k, N), n (k, N, ph): midpoints and radii (k, ph),
+    gamma_N sum_i |x_i n_ij| (+ N <= 7 underflow errors of 2^-1075), any summation order."""
+    p = x[:, :, None] * n
+    m = p[:, 0].copy()
+    a = np.abs(p)
+    r = a[:, 0].copy()
+    for i in range(1, x.shape[1]):
+        m += p[:, i]
+        r += a[:, i]
+    r *= _gamma(x.shape[1] + 1) * (1.0 + 2.0 ** -40)
+    r += 2.0 ** -1071
+    return m, r
+
+
+def _ik_parts(system: IKSystem, rows, x, r, point: bool = True):
+    """F(x) at the point (``point``; else over the box) and the nonzero blocks of J(X) over
+    the box, for IK rows: see :func:`_test`."""
     N, ph = system.N, system.ph
-    h, v, n = system.h[rows], system.v[rows], system.n[rows]
+    p = N
+    i = np.arange(N)
+    h, v = system.h[rows], system.v[rows]
+    nT = np.swapaxes(system.n[rows], 1, 2)  # (k, ph, N)
     w, EA, MG = _material(system, rows)
-    L0, Fx, Fz = x[:, :N], x[:, N:2 * N], x[:, 2 * N:]
-    rh, rv = cable.residual(Ball(L0), Ball(Fx), Ball(Fz), h, v, w, EA)
-    eq_h = (Ball(Fx)[:, None, :] * np.swapaxes(n, 1, 2)).sum(axis=2)  # (k, ph)
-    eq_v = Ball(Fz).sum(axis=1) + MG
-    (a, b, c), (d, e, f) = cable.jacobian(Ball(L0, r[:, :N]), Ball(Fx, r[:, N:2 * N]),
-                                          Ball(Fz, r[:, 2 * N:]), w, EA)
-    return (rh, rv, eq_h, eq_v), (a, d), None, np.swapaxes(n, 1, 2), (b, c, e, f)
+    L0, Fx, Fz = _cols(x, 0, N), _cols(x, N, 2 * N), _cols(x, 2 * N, 3 * N)
+    box = Ball(L0, _cols(r, 0, N)), Ball(Fx, _cols(r, N, 2 * N)), Ball(Fz, _cols(r, 2 * N, 3 * N))
+    if point:
+        rh, rv = cable.residual(Ball(L0), Ball(Fx), Ball(Fz), h, v, w, EA)
+        eq_m, eq_r = _dot_exact(Fx, system.n[rows])  # sum_i Fx_i n_i (k, ph)
+        eq_h = Ball(eq_m, eq_r)
+    else:
+        rh, rv = cable.residual(*box, h, v, w, EA)
+        eq_h = (box[1][:, None, :] * nT).sum(axis=2)
+    eq_v = (box[2] if not point else Ball(Fz)).sum(axis=1) + MG
+    fm = np.concatenate([rh.m, rv.m, eq_h.m, eq_v.m[:, None]], axis=1)
+    fr = np.concatenate([rh.rad(), rv.rad(), eq_h.rad(), eq_v.rad()[:, None]], axis=1)
+    (a, b, c), (d, e, f) = cable.jacobian(*box, w, EA)
+    entries = [(i, p + i, b), (i, p + N + i, c), (N + i, p + i, e), (N + i, p + N + i, f),
+               (i, i, a), (N + i, i, d),
+               ((2 * N + np.arange(ph))[:, None], (p + i)[None, :], nT),  # sum_i Fx_i n_i
+               (2 * N + ph, p + N + i, 1.0)]  # sum_i Fz_i + M g
+    return fm, fr, entries, ("ik", b.m, c.m, e.m, f.m, nT)
 
 
-def _dk_parts(system: DKSystem, rows, x, r):
-    """F(x) at the point and the blocks of J(X) over the box for DK rows (see :func:`_test`)."""
+def _dk_parts(system: DKSystem, rows, x, r, point: bool = True):
+    """F(x) at the point (``point``; else over the box) and the nonzero blocks of J(X) over
+    the box, for DK rows: see :func:`_test`."""
     N, ph = system.N, system.ph
     p = ph + 1
+    i = np.arange(N)
     L0 = system.L0[rows]
     w, EA, MG = _material(system, rows)
     Ah, Az = system.robot.horizontal_anchors, system.robot.anchors[:, 2]
-    pose, Fx, Fz = x[:, :p], x[:, p:p + N], x[:, p + N:]
+    pose, Fx, Fz = x[:, :p], _cols(x, p, p + N), _cols(x, p + N, p + 2 * N)
 
     def geometry(rad):
-        """h (k, N), n (k, ph, N), v (k, N) over the pose ball of radius ``rad`` (k, p),
-        by the formulas of :func:`solvers.systems.geometry`."""
-        diff = Ball(pose[:, :ph, None], rad[:, :ph, None]) - Ah.T[None]  # (k, ph, N)
-        hb = np.sqrt((diff * diff).sum(axis=1)) if ph > 1 else np.sqrt((diff * diff)[:, 0])
-        return hb, diff / hb[:, None, :], Ball(pose[:, ph:], rad[:, ph:]) - Az[None]
+        """h (k, N), n (k, ph, N), v (k, N) over the pose ball of radius ``rad`` (k, p) or the
+        point (None), by the formulas of :func:`solvers.systems.geometry`."""
+        diff = Ball(pose[:, :ph, None], None if rad is None else rad[:, :ph, None]) - Ah.T[None]
+        sq = diff * diff
+        hb = np.sqrt(sq.sum(axis=1) if ph > 1 else sq[:, 0])
+        vb = Ball(pose[:, ph:], None if rad is None else rad[:, ph:]) - Az[None]
+        return hb, diff / hb[:, None, :], vb
 
-    h0, n0, v0 = geometry(np.zeros_like(pose))
-    rh, rv = cable.residual(L0, Ball(Fx), Ball(Fz), h0, v0, w, EA)
-    eq_h = (Ball(Fx)[:, None, :] * n0).sum(axis=2)
-    eq_v = Ball(Fz).sum(axis=1) + MG
-    h1, n1, _ = geometry(r[:, :p])
-    fxb = Ball(Fx, r[:, p:p + N])
-    (_, b, c), (_, e, f) = cable.jacobian(L0, fxb, Ball(Fz, r[:, p + N:]), w, EA)
-    E0 = None
-    if ph == 2:  # d(sum_i Fx_i n_i)/dB_h = sum_i Fx_i/h_i (I - n_i n_i^T); I - n n^T = [[ny^2, -nx ny], [., nx^2]]
+    fxb, fzb = Ball(Fx, _cols(r, p, p + N)), Ball(Fz, _cols(r, p + N, p + 2 * N))
+    h1, n1, v1 = geometry(r[:, :p])
+    if point:
+        h0, n0, v0 = geometry(None)
+        rh, rv = cable.residual(L0, Ball(Fx), Ball(Fz), h0, v0, w, EA)
+        eq_h = (n0 * Fx[:, None, :]).sum(axis=2)
+        eq_v = Ball(Fz).sum(axis=1) + MG
+    else:
+        rh, rv = cable.residual(L0, fxb, fzb, h1, v1, w, EA)
+        eq_h = (n1 * fxb[:, None, :]).sum(axis=2)
+        eq_v = fzb.sum(axis=1) + MG
+    fm = np.concatenate([rh.m, rv.m, eq_h.m, eq_v.m[:, None]], axis=1)
+    fr = np.concatenate([rh.rad(), rv.rad(), eq_h.rad(), eq_v.rad()[:, None]], axis=1)
+    (_, b, c), (_, e, f) = cable.jacobian(L0, fxb, fzb, w, EA)
+    ks = np.arange(ph)
+    entries = [(i, p + i, b), (i, p + N + i, c), (N + i, p + i, e), (N + i, p + N + i, f),
+               (i[:, None], ks[None, :], Ball(-np.swapaxes(n1.m, 1, 2), np.swapaxes(n1.r, 1, 2))),  # -dh/dB_h
+               (N + i, ph, -1.0),  # -dv/dz
+               ((2 * N + ks)[:, None], (p + i)[None, :], n1),  # sum_i Fx_i n_i
+               (2 * N + ph, p + N + i, 1.0)]  # sum_i Fz_i + M g
+    if ph == 2:
+        # d(sum_i Fx_i n_i)/dB_h = sum_i Fx_i/h_i (I - n_i n_i^T), I - n n^T = [[ny^2, -nx ny], [., nx^2]]
         t = fxb / h1
         nx, ny = n1[:, 0], n1[:, 1]
-        dxx, dyy, dxy = ((t * q).sum(axis=1) for q in (ny * ny, nx * nx, -(nx * ny)))
-        zero = np.zeros((len(x), 1))
-        E0 = concatenate([concatenate([dxx[:, None], dxy[:, None], zero], 1)[:, None],
-                          concatenate([dxy[:, None], dyy[:, None], zero], 1)[:, None]], 1)  # (k, ph, p)
-    # ph == 1: the derivative is Fx (1 - n^2)/h = 0 exactly: n = +-1 wherever h = |x - A| > 0,
+        xx, xy, yy = ((t * q).sum(axis=1) for q in (ny * ny, -(nx * ny), nx * nx))
+        entries += [(2 * N, 0, xx), (2 * N, 1, xy), (2 * N + 1, 0, xy), (2 * N + 1, 1, yy)]
+    # ph == 1: that derivative is Fx (1 - n^2)/h = 0 exactly, as n = +-1 wherever h = |x - A| > 0,
     # which the finite enclosure of n = diff/h proves on the whole box
-    return (rh, rv, eq_h, eq_v), None, E0, n1, (b, c, e, f)
+    return fm, fr, entries, ("dk", b.m, c.m, e.m, f.m, n1.m)
 
 
 def _inv_small(A: np.ndarray) -> np.ndarray:
-    """Approximate inverses of (k, m, m) float matrices, m = 2, 3 by the adjugate (no LAPACK)."""
-    m = A.shape[-1]
-    if m == 2:
+    """Approximate inverses of (k, m, m) float matrices, m = 2, 3, by the adjugate."""
+    if A.shape[-1] == 2:
         a, b, c, d = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
-        adj = np.stack([np.stack([d, -b], 1), np.stack([-c, a], 1)], 1)
+        adj = np.stack([d, -b, -c, a], axis=1).reshape(-1, 2, 2)
         return adj / (a * d - b * c)[:, None, None]
     i1, i2 = np.array([1, 2, 0]), np.array([2, 0, 1])
     cof = A[:, i1[:, None], i1[None, :]] * A[:, i2[:, None], i2[None, :]] \
         - A[:, i1[:, None], i2[None, :]] * A[:, i2[:, None], i1[None, :]]
-    det = np.sum(A[:, 0, :] * cof[:, 0, :], axis=1)
+    det = A[:, 0, 0] * cof[:, 0, 0] + A[:, 0, 1] * cof[:, 0, 1] + A[:, 0, 2] * cof[:, 0, 2]
     return np.swapaxes(cof, 1, 2) / det[:, None, None]
 
 
-def _solve_small(A: Ball, g: Ball) -> Ball:
-    """An enclosure of {A^-1 g} for every matrix in A (k, p, p) and vector in g (k, p), by
-    Cramer's rule; a determinant enclosure that contains 0 gives an infinite radius."""
-    p = A.shape[-1]
-    if p == 2:
-        a, b, c, d = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
-        det = a * d - b * c
-        return concatenate([((d * g[:, 0] - b * g[:, 1]) / det)[:, None],
-                            ((a * g[:, 1] - c * g[:, 0]) / det)[:, None]], 1)
-    if p == 3:
-        i1, i2 = np.array([1, 2, 0]), np.array([2, 0, 1])
-        cof = A[:, i1[:, None], i1[None, :]] * A[:, i2[:, None], i2[None, :]] \
-            - A[:, i1[:, None], i2[None, :]] * A[:, i2[:, None], i1[None, :]]  # cofactors
-        det = (A[:, 0, :] * cof[:, 0, :]).sum(axis=1)
-        return (cof * g[:, :, None]).sum(axis=1) / det[:, None]  # adj = cof^T
-    raise ValueError(f"no structured solve for pose_dim {p}")
+def _matvec(A: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.matmul(A, v[..., None])[..., 0]
 
 
-def _test(F, head, E0, Nx, cat, r) -> np.ndarray:
-    """Interval Newton: N(X) = x - J(X)^-1 F(x) inside the interior of X.
+def _workspace(kind: str, k: int, n: int) -> tuple[np.ndarray, ...]:
+    """Per-thread (k, n, n) buffers Jm, Jr, Y, C reused across chunks (fresh multi-MB arrays
+    per chunk cost a page fault per 4 kB). Jm and Jr keep the zero pattern of ``kind``."""
+    spaces = _TLS.__dict__.setdefault("spaces", {})
+    ws = spaces.get(kind)
+    if ws is None or len(ws[0]) < k or ws[0].shape[1] != n:
+        cap = max(k, CHUNK)
+        ws = (np.zeros((cap, n, n)), np.zeros((cap, n, n)), np.empty((cap, n, n)), np.empty((cap, n, n)))
+        spaces[kind] = ws
+    return tuple(buf[:k] for buf in ws)
 
-    If every matrix A in the enclosure J(X) is nonsingular and an enclosure z of
-    {A^-1 F(x)} satisfies |mid z| + rad z < r, then F has exactly one root in X: the mean-value
-    slope S(y) = int_0^1 J(x + t (y - x)) dt lies in J(X), y -> x - S(y)^-1 F(x) maps X into
-    N(X) inside X (Brouwer: a root), and S(y1, y2) in J(X) nonsingular excludes a second root.
 
-    z is the block elimination of the Newton step (as in IKSystem/DKSystem.newton_step)
-    evaluated in ball arithmetic, so it encloses A^-1 F(x) for every A in J(X); the
-    divisions by the per-cable 2x2 determinants and by the pose_dim x pose_dim Schur
-    determinant succeed only if those enclosures exclude 0, which proves every A nonsingular
-    (det A = +-prod det(B_i) det(Schur)).
+def _fill(Jm: np.ndarray, Jr: np.ndarray, entries) -> None:
+    """Write the nonzero blocks (rows, cols, Ball or exact float) into Jm and Jr (which
+    must be zero where no block has a radius)."""
+    for rows, cols, q in entries:
+        if isinstance(q, Ball):
+            Jm[:, rows, cols] = q.m
+            if q.r is not None:
+                Jr[:, rows, cols] = q.r
+        else:
+            Jm[:, rows, cols] = q
 
-    Layout: rows [r_h (N), r_v (N), equilibrium (ph horizontal, 1 vertical)], columns
-    [head (IK: L0 (N), DK: pose (p)), Fx (N), Fz (N)]. F = (rh, rv, eq_h, eq_v) balls;
-    ``head`` = (a, d) diagonal head blocks (IK) or None (DK: -n_i and -e_z); E0 (k, p, p) the
-    equilibrium x head block or None (0); Nx (k, ph, N) equilibrium x Fx (the vertical row has
-    1 in the Fz columns); cat = (b, c, e, f) the catenary balls d(r_h, r_v)/d(Fx, Fz) (k, N).
+
+def enclosures(system: System, x: np.ndarray, r: np.ndarray, point: bool = False):
+    """Enclosures of F and J over the boxes [x - r, x + r] (F at x if ``point``) for IK/DK
+    systems: (Fm, Fr) (K, n) and (Jm, Jr) (K, n, n), midpoints and radii (for tests)."""
+    parts = _structured_parts(system)
+    if parts is None:
+        raise TypeError(f"no structured evaluation for {type(system).__name__}")
+    with np.errstate(all="ignore"):
+        fm, fr, entries, _ = parts(system, slice(None), np.asarray(x, float), np.asarray(r, float), point)
+    K, n = fm.shape
+    Jm, Jr = np.zeros((K, n, n)), np.zeros((K, n, n))
+    _fill(Jm, Jr, entries)
+    return (fm, fr), (Jm, Jr)
+
+
+def _test(fm, fr, entries, blocks, r) -> np.ndarray:
+    """The Krawczyk test |Y F(x)| + |I - Y J(X)| r < r (module docstring) for one chunk.
+
+    F(x) in <fm, fr> (k, n), rows [r_h (N), r_v (N), equilibrium (ph horizontal, 1 vertical)];
+    unknowns [head (IK: L0 (N), DK: pose (p)), Fx (N), Fz (N)]; ``entries``: the nonzero
+    blocks of J(X) as (rows, cols, Ball or exact float); ``blocks`` = (kind, b, c, e, f, nT):
+    the midpoints of d(r_h, r_v)/d(Fx, Fz) (k, N) and of the horizontal equilibrium rows in
+    the Fx columns (k, ph, N), for the approximate inverse.
     """
-    gh, gv, ge, gs = F
-    b, c, e, f = cat
-    # Precondition each cable's rows by the float inverse Mi of its midpoint block [b c; e f]
-    # (and below the Schur complement by the inverse of its midpoint): the solution set is
-    # unchanged, and the balls to eliminate are near the identity, so the elimination does
-    # not amplify their radii by the cancellation of nearly singular blocks (taut cables).
-    dm = b.m * f.m - c.m * e.m
-    Pm, Qm, Rm, Sm = f.m / dm, -c.m / dm, -e.m / dm, b.m / dm
-    b, c, e, f = b * Pm + e * Qm, c * Pm + f * Qm, b * Rm + e * Sm, c * Rm + f * Sm
-    gh, gv = gh * Pm + gv * Qm, gh * Rm + gv * Sm
-    det = b * f - c * e
-    P, Q, R, S = f / det, -c / det, -e / det, b / det  # [b c; e f]^-1
-    al, ga = P * gh + Q * gv, R * gh + S * gv  # (k, N)
-    # per cable: (zx, zz) = (al, ga) + G zH with G = -[b c; e f]^-1 Mi (Hh, Hv); stored (k, p, N)
-    if head is not None:  # IK: (Hh, Hv)_i = (a_i, d_i) e_i: G_i = (beta_i, eta_i) e_i
-        a, d = head
-        a, d = a * Pm + d * Qm, a * Rm + d * Sm
-        be, et = -(P * a + Q * d), -(R * a + S * d)
-        A_h, A_v = Nx * be[:, None, :], et[:, None, :]  # equilibrium rows of the Schur complement
-    else:  # DK: (Hh, Hv)_i = ((-n_i, 0), (0, -1)): Mi (Hh, Hv)_i = -((Pm n_i, Qm), (Rm n_i, Sm))
-        Hh = concatenate([Nx * Pm[:, None, :], Qm[:, None, :]], 1)
-        Hv = concatenate([Nx * Rm[:, None, :], Sm[:, None, :]], 1)
-        Gx = Hh * P[:, None, :] + Hv * Q[:, None, :]
-        Gz = Hh * R[:, None, :] + Hv * S[:, None, :]
-        A_h = (Nx[:, :, None, :] * Gx[:, None, :, :]).sum(axis=3)  # (k, ph, p)
-        A_v = Gz.sum(axis=2)[:, None, :]
-    if E0 is not None:
-        A_h = A_h + E0
-    A = concatenate([A_h, A_v], 1)  # (k, p, p)
-    rhs = concatenate([ge - (Nx * al[:, None, :]).sum(axis=2), (gs - ga.sum(axis=1))[:, None]], 1)
-    W = _inv_small(A.m)[:, :, :, None]
-    A = (W * A[:, None, :, :]).sum(axis=2)
-    rhs = (W[..., 0] * rhs[:, None, :]).sum(axis=2)
-    zH = _solve_small(A, rhs)  # the Newton step is -z
-    if head is not None:
-        zx, zz = al + be * zH, ga + et * zH
-    else:
-        zx = al + (Gx * zH[:, :, None]).sum(axis=1)
-        zz = ga + (Gz * zH[:, :, None]).sum(axis=1)
-    z = concatenate([zH, zx, zz], 1)
-    T = np.abs(z.m)
-    T += np.broadcast_to(z.r, T.shape)
+    kind, b, c, e, f, nT = blocks
+    k, n = fm.shape
+    N = b.shape[1]
+    p = n - 2 * N
+    g = _gamma(n + 1)
+    Jm, Jr, Y, C = _workspace(kind, k, n)
+    _fill(Jm, Jr, entries)
+    _approx_inverse(Y, kind, Jm, b, c, e, f, nT, N, p)
+    # w = fr + g |fm| + (Jr + g |Jm|) r
+    np.abs(Jm, out=C)
+    C *= g
+    C += Jr
+    w = _matvec(C, r)
+    w += fr
+    t = np.abs(fm)
+    t *= g
+    w += t
+    T = np.abs(_matvec(Y, fm))  # |fl(Y fm)|
+    np.matmul(Y, Jm, out=C)
+    C.reshape(k, n * n)[:, ::n + 1] -= 1.0  # fl(Y Jm - I) (C is a contiguous buffer view)
+    np.abs(C, out=C)
+    T += _matvec(C, r)  # |fl(I - Y Jm)| r
+    np.abs(Y, out=Y)
+    T += _matvec(Y, w)  # |Y| (fr + g |fm| + (Jr + g |Jm|) r)
     T *= SAFE
-    return np.all(T < r, axis=1)
+    T += TINY
+    ok = np.all(T < r, axis=1)
+    big = max(np.max(Y), np.max(r))
+    if not big < BIG:  # also NaN
+        ok &= (np.max(Y.reshape(k, -1), axis=1) < BIG) & (np.max(r, axis=1) < BIG)
+    return ok
+
+
+def _approx_inverse(Y, kind, Jm, b, c, e, f, nT, N, p) -> None:
+    """Y ~ J(x)^-1 (k, n, n) by block elimination of the midpoint Jacobian ``Jm``, into ``Y``
+    (any Y keeps the test rigorous; its accuracy only decides whether the test passes).
+
+    J z = g: per cable [b c; e f] (zx, zz) = (gh, gv) - (Hh, Hv) zH, i.e. (zx, zz) =
+    [P Q; R S] (gh, gv) + (Gx, Gz) zH; the equilibrium rows then give the Schur system
+    A zH = ge - Mh gh - Mv gv, A = E0 + [nT; 0] Gx + [0; 1^T] Gz (p x p, by the adjugate):
+    zH = W (ge - [Mh Mv] (gh, gv)) with W = A^-1.
+    """
+    k = len(Y)
+    ph = p - 1
+    n = p + 2 * N
+    i = np.arange(N)
+    idet = 1.0 / (b * f - c * e)
+    P, Q, R, S = f * idet, -c * idet, -e * idet, b * idet
+    A = np.empty((k, p, p))
+    if kind == "ik":  # Hh = diag(a), Hv = diag(d): G = diag(beta), diag(eta)
+        a, d = Jm[:, i, i], Jm[:, N + i, i]
+        be, et = -(P * a + Q * d), -(R * a + S * d)
+        A[:, :ph] = nT * be[:, None, :]
+        A[:, ph] = et
+    else:  # Hh_i = (-n_i, 0), Hv_i = (0, -1): G_i = (P n_i, Q), (R n_i, S), stored (k, N, p)
+        Gx, Gz = np.empty((k, N, p)), np.empty((k, N, p))
+        Gx[:, :, :ph] = np.swapaxes(nT, 1, 2) * P[..., None]
+        Gx[:, :, ph] = Q
+        Gz[:, :, :ph] = np.swapaxes(nT, 1, 2) * R[..., None]
+        Gz[:, :, ph] = S
+        A[:, :ph] = nT @ Gx + Jm[:, 2 * N:2 * N + ph, :p]
+        A[:, ph] = Gz.sum(axis=1)
+    W = _inv_small(A)
+    M = np.empty((k, p, 2 * N))  # [Mh Mv]
+    M[:, :ph, :N] = nT * P[:, None, :]
+    M[:, :ph, N:] = nT * Q[:, None, :]
+    M[:, ph, :N] = R
+    M[:, ph, N:] = S
+    YH = np.empty((k, p, n))
+    np.matmul(W, M, out=YH[:, :, :2 * N])
+    np.negative(YH[:, :, :2 * N], out=YH[:, :, :2 * N])
+    YH[:, :, 2 * N:] = W
+    if kind == "ik":
+        Yx, Yz = be[:, :, None] * YH, et[:, :, None] * YH
+    else:
+        Yx, Yz = Gx @ YH, Gz @ YH
+    Yx[:, i, i] += P
+    Yx[:, i, N + i] += Q
+    Yz[:, i, i] += R
+    Yz[:, i, N + i] += S
+    np.concatenate([YH, Yx, Yz], axis=1, out=Y)
 
 
 # -- the dense path (any system) -----------------------------------------------------------
@@ -320,6 +426,6 @@ def _krawczyk_dense(system: System, x: np.ndarray, eps: float) -> np.ndarray:
         C = np.eye(n)[None] - Y @ Jm
         mag = np.abs(C) + absY @ (Jr + g * np.abs(Jm)) + g
         lhs = (yf + np.einsum("kij,kj->ki", mag, r)) * SAFE + TINY
-        cert = ok & np.all(lhs < r, axis=1) & (np.max(absY, axis=(1, 2)) < BIG)
+        cert = ok & np.all(lhs < r, axis=1) & (np.max(absY, axis=(1, 2)) < BIG) & (np.max(r, axis=1) < BIG)
     out[idx] = cert
     return out

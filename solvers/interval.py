@@ -2,8 +2,10 @@
 
 Every operation computes in floating point and widens the result by one ulp outward
 (``np.nextafter``), which encloses the exactly rounded result of each IEEE operation; the
-elementary functions used by the cable model (sqrt, asinh) are monotonic and correctly
-rounded to within 1 ulp in numpy, so their enclosures are widened by two ulps.
+elementary functions used by the cable model are monotonic: sqrt is correctly rounded (IEEE
+754), so two ulps are ample; asinh is widened by ``ASINH_ULPS`` (numpy's float64 arcsinh is
+within 1 ulp by numpy's own tests). :class:`Ball` is the midpoint-radius counterpart used by
+the fast certificate.
 Only what :mod:`solvers.cable` and :mod:`solvers.systems` need is implemented.
 """
 
@@ -14,6 +16,16 @@ import numpy as np
 __all__ = ["Interval", "Ball", "concatenate"]
 
 _INF = np.inf
+#: unit roundoff of binary64 (round to nearest)
+U = 2.0 ** -53
+#: every propagated radius is multiplied by PHI = 1 + 64 u and, after products and quotients,
+#: gets ETA (8 x the smallest subnormal) added
+PHI = 1.0 + 2.0 ** -47
+ETA = 2.0 ** -1071
+_UPHI = U * PHI  # exact: 2^-53 + 2^-100
+#: assumed worst error of numpy's float64 arcsinh, in ulps: numpy's own accuracy tests assert
+#: 1 ulp (glibc documents 2); tests/test_certify.py checks 2 on samples
+ASINH_ULPS = 4
 
 
 def _down(x, ulps: int = 1):
@@ -114,7 +126,7 @@ class Interval:
         if ufunc is np.sqrt:
             return Interval(_down(np.sqrt(np.maximum(x.lo, 0.0)), 2), _up(np.sqrt(x.hi), 2))
         if ufunc is np.arcsinh:
-            return Interval(_down(np.arcsinh(x.lo), 2), _up(np.arcsinh(x.hi), 2))
+            return Interval(_down(np.arcsinh(x.lo), ASINH_ULPS), _up(np.arcsinh(x.hi), ASINH_ULPS))
         if ufunc in (np.add, np.subtract, np.multiply, np.true_divide):
             a, b = (_as_interval(v) for v in inputs)
             return {np.add: a.__add__, np.subtract: a.__sub__, np.multiply: a.__mul__,
@@ -130,145 +142,162 @@ def _as_interval(x) -> Interval:
 
 
 
+
 # -- midpoint-radius ("ball") arithmetic ---------------------------------------------------
-#: unit roundoff of binary64, round to nearest
-U = 2.0 ** -53
-#: every propagated radius is multiplied by PHI = 1 + 64 u and (after products) gets ETA added
-PHI = 1.0 + 2.0 ** -47
-ETA = 2.0 ** -1071  # 8 x the smallest subnormal
-#: assumed worst error of numpy's float64 arcsinh, in ulps (numpy's tests assert 1)
-ASINH_ULPS = 16
 
 
 class Ball:
     """Arrays of balls ``<m, r> = [m - r, m + r]``, with rigorous rounding-error bounds.
 
     The midpoint ``m`` is the ordinary floating-point result (round to nearest), so it costs
-    one operation; the radius bounds the spread of the exact operation over the input balls
-    plus the rounding error of ``m``. Radii are computed in round to nearest too: each radius
-    expression is a sum of products of nonnegative floats with k <= 40 roundings, so its exact
-    value is at most ``fl(fl(expr) * PHI) + ETA`` (PHI = 1 + 64 u covers the factor
-    (1 - u)^-(k+1); ETA = 8 x 2^-1074 the absolute errors of the few products whose exact
-    value is subnormal, each <= 2^-1075). Sums need no ETA: the error of a floating-point sum
-    is itself a float <= u|c|, hence <= fl(u|c|). Overflow gives an infinite radius and any
-    NaN propagates; both mean "no information" and fail every certificate test.
+    one operation; the radius ``r`` bounds the spread of the exact operation over the input
+    balls plus the rounding error of ``m``. ``r is None`` means radius 0: an exact float
+    (a point or a parameter), for which the cheaper formulas are used.
+
+    Radii are computed in round to nearest too. Each radius expression is a sum of a few
+    (<= 6) products of nonnegative floats, so the computed value times PHI = 1 + 64 u is
+    above its exact value; ETA = 8 x 2^-1074 is added where a product's exact value may be
+    subnormal (its error is then absolute, <= 2^-1075). Sums need no ETA: the error of a
+    floating-point sum is itself a float <= u|c|, hence <= fl(u|c|). A subnormal radius makes
+    no trouble either: sums of subnormals are exact and fl(s PHI) >= s. Overflow gives an
+    infinite radius, and a NaN propagates; both mean "no information" and fail every test
+    that looks at the ball.
 
     ``r`` may carry extra *leading* axes that ``m`` lacks (``r.shape == lead + m.shape``):
-    several radii around the same midpoints evaluated in one pass, e.g. a point (radius 0)
-    and a box around it, whose floating-point midpoints are the same numbers.
-    Only what :mod:`solvers.cable` needs is implemented: ``+ - * /`` with balls and floats,
-    ``sqrt``, ``arcsinh`` (both monotonic, bounded through their derivative), ``mid`` and
-    ``where``.
+    several radii around the same midpoints in one pass.
+    Only what :mod:`solvers.cable` needs is implemented: ``+ - * /`` with balls and floats
+    (plain floats and arrays are exact), ``sqrt`` and ``arcsinh`` (monotonic; bounded through
+    their derivative), ``mid``, ``where``, indexing and ``sum``.
     """
 
     __array_priority__ = 1000
     __slots__ = ("m", "r")
 
-    def __init__(self, m, r=0.0):
+    def __init__(self, m, r=None):
         self.m = np.asarray(m, dtype=float)
-        r = np.asarray(r, dtype=float)
-        if r.shape[r.ndim - self.m.ndim:] != self.m.shape or r.ndim < self.m.ndim:
-            r = np.broadcast_to(r, np.broadcast_shapes(r.shape, self.m.shape))
+        if r is not None:
+            r = np.asarray(r, dtype=float)
+            if r.ndim < self.m.ndim or r.shape[r.ndim - self.m.ndim:] != self.m.shape:
+                r = np.broadcast_to(r, np.broadcast_shapes(r.shape, self.m.shape))
         self.r = r
-
-    @classmethod
-    def hull(cls, iv: "Interval") -> "Ball":
-        """The smallest ball (up to rounding) enclosing an :class:`Interval`."""
-        m = 0.5 * (iv.lo + iv.hi)
-        return cls(m, np.nextafter(np.maximum(iv.hi - m, m - iv.lo), _INF))
-
-    def mid(self) -> np.ndarray:
-        return self.m
 
     @property
     def shape(self):
         return self.m.shape
 
-    def __getitem__(self, idx) -> "Ball":
-        """Basic/advanced indexing of the midpoints (radii without extra leading axes)."""
-        return Ball(self.m[idx], np.broadcast_to(self.r, self.m.shape)[idx])
+    def rad(self) -> np.ndarray:
+        """The radii as an array (zeros for an exact ball)."""
+        return np.zeros(self.m.shape) if self.r is None else self.r
 
-    def sum(self, axis: int) -> "Ball":
-        """Sum along ``axis``: |fl(sum m) - sum m| <= gamma_{n-1} sum |m| in any order."""
-        n = self.m.shape[axis]
-        c = np.sum(self.m, axis=axis)
-        t = np.sum(np.abs(self.m), axis=axis)
-        t *= n * U
-        r = np.sum(np.broadcast_to(self.r, self.m.shape), axis=axis)
-        r += t
-        r *= PHI
-        r += ETA
-        return Ball(c, r)
-
-    def where(self, cond, other) -> "Ball":
-        o = _as_ball(other)
-        return Ball(np.where(cond, self.m, o.m), np.where(cond, self.r, o.r))
+    def mid(self) -> np.ndarray:
+        return self.m
 
     def lo(self) -> np.ndarray:
         """Lower bounds of the balls, rounded outward."""
-        return np.nextafter(self.m - self.r, -_INF)
+        return np.nextafter(self.m - self.rad(), -_INF)
 
     def hi(self) -> np.ndarray:
         """Upper bounds of the balls, rounded outward."""
-        return np.nextafter(self.m + self.r, _INF)
+        return np.nextafter(self.m + self.rad(), _INF)
+
+    def __getitem__(self, idx) -> "Ball":
+        """Indexing of the midpoints (balls without extra leading radius axes)."""
+        if self.r is None:
+            return _ball(self.m[idx], None)
+        return _ball(self.m[idx], np.broadcast_to(self.r, self.m.shape)[idx])
+
+    def sum(self, axis: int) -> "Ball":
+        """Sum along ``axis`` (no extra leading radius axes):
+        |fl(sum m) - sum m| <= gamma_{n-1} sum |m| <= n u sum |m| in any order."""
+        n = self.m.shape[axis]
+        m = np.moveaxis(self.m, axis, 0)
+        c = _add_slices(m)  # short axes: explicit adds beat numpy's reduction machinery
+        t = _add_slices(np.abs(m))
+        t *= n * U
+        if self.r is not None:
+            t += _add_slices(np.moveaxis(np.broadcast_to(self.r, self.m.shape), axis, 0))
+        t *= PHI
+        t += ETA
+        return _ball(c, t)
+
+    def where(self, cond, other) -> "Ball":
+        """Elementwise choice (``cond`` is usually computed from midpoints: both branches must
+        then enclose the same function, as in :func:`solvers.cable._core`)."""
+        o = other if isinstance(other, Ball) else _ball(np.asarray(other, dtype=float), None)
+        m = np.where(cond, self.m, o.m)
+        if self.r is None and o.r is None:
+            return _ball(m, None)
+        return _ball(m, np.where(cond, 0.0 if self.r is None else self.r, 0.0 if o.r is None else o.r))
 
     def __repr__(self) -> str:
         return f"Ball(m={self.m!r}, r={self.r!r})"
 
     # -- arithmetic ---------------------------------------------------------------------
     def __neg__(self) -> "Ball":
-        return Ball(-self.m, self.r)
+        return _ball(-self.m, self.r)
 
     def __add__(self, other) -> "Ball":
         if isinstance(other, Ball):
-            c = self.m + other.m
-            return Ball(c, _fin_add(self.r + other.r, c))
-        c = self.m + other
-        return Ball(c, _fin_add(_fresh(self.r, c), c))
+            return _sum_like(self.m + other.m, self.r, other.r)
+        return _sum_like(self.m + other, self.r, None)
 
     __radd__ = __add__
 
     def __sub__(self, other) -> "Ball":
         if isinstance(other, Ball):
-            c = self.m - other.m
-            return Ball(c, _fin_add(self.r + other.r, c))
-        c = self.m - other
-        return Ball(c, _fin_add(_fresh(self.r, c), c))
+            return _sum_like(self.m - other.m, self.r, other.r)
+        return _sum_like(self.m - other, self.r, None)
 
     def __rsub__(self, other) -> "Ball":
-        c = other - self.m
-        return Ball(c, _fin_add(_fresh(self.r, c), c))
+        return _sum_like(other - self.m, self.r, None)
 
     def __mul__(self, other) -> "Ball":
+        am, ar = self.m, self.r
         if other is self:  # |y^2 - m^2| <= r (2|m| + r)
-            c = self.m * self.m
-            r = np.abs(self.m)
+            c = am * am
+            if ar is None:
+                return _ball(c, _exact_rad(c))
+            r = np.abs(am)
             r *= 2.0
-            r = r + self.r
-            r *= self.r
-        elif isinstance(other, Ball):  # |xy - ab| <= ra (|b| + rb) + |a| rb
-            c = self.m * other.m
-            t = np.abs(other.m)
-            t = t + other.r
-            r = self.r * t
-            t = np.abs(self.m)
-            t = t * other.r
-            r += t
+            r = r + ar
+            r *= ar
+            return _ball(c, _fin(r, c))
+        if isinstance(other, Ball):
+            bm, br = other.m, other.r
         else:
-            c = self.m * other
-            r = self.r * np.abs(other)
-        return Ball(c, _fin_mul(r, c))
+            bm, br = other, None
+        c = am * bm
+        if ar is None and br is None:
+            return _ball(c, _exact_rad(c))
+        if br is None:  # |x b - a b| <= ra |b|
+            r = ar * np.abs(bm)
+        elif ar is None:
+            r = np.abs(am) * br
+        else:  # |x y - a b| <= ra (|b| + rb) + |a| rb
+            t = np.abs(bm)
+            t = t + br
+            r = ar * t
+            t = np.abs(am)
+            t = t * br
+            r = _iadd(r, t)
+        return _ball(c, _fin(r, c))
 
     __rmul__ = __mul__
 
     def __truediv__(self, other) -> "Ball":
-        if isinstance(other, Ball):
+        if isinstance(other, Ball) and other.r is not None:
             return _div(self.m, self.r, other)
-        c = self.m / other
-        return Ball(c, _fin_mul(self.r / np.abs(other), c))
+        bm = other.m if isinstance(other, Ball) else other
+        c = self.m / bm
+        if self.r is None:
+            return _ball(c, _exact_rad(c))
+        return _ball(c, _fin(self.r / np.abs(bm), c))
 
     def __rtruediv__(self, other) -> "Ball":
-        return _div(np.asarray(other, dtype=float), None, self)
+        if self.r is not None:
+            return _div(other, None, self)
+        c = other / self.m
+        return _ball(c, _exact_rad(c))
 
     # -- the ufuncs the cable model calls ----------------------------------------------
     def __array_ufunc__(self, ufunc, method, *inputs, **kwargs):
@@ -292,86 +321,124 @@ _BALL_OPS = {np.add: (Ball.__add__, Ball.__radd__), np.subtract: (Ball.__sub__, 
              np.true_divide: (Ball.__truediv__, Ball.__rtruediv__)}
 
 
-def _as_ball(x) -> Ball:
-    return x if isinstance(x, Ball) else Ball(x)
+def _ball(m, r) -> Ball:
+    """Internal constructor (no checks: ``r`` is None or covers ``m``'s shape)."""
+    b = Ball.__new__(Ball)
+    b.m = m
+    b.r = r
+    return b
 
 
 def concatenate(balls, axis: int = 0) -> Ball:
     """Balls (or float arrays, exact) without extra leading radius axes, joined along ``axis``."""
-    balls = [_as_ball(b) for b in balls]
-    return Ball(np.concatenate([b.m for b in balls], axis=axis),
-                np.concatenate([np.broadcast_to(b.r, b.m.shape) for b in balls], axis=axis))
+    balls = [b if isinstance(b, Ball) else Ball(b) for b in balls]
+    m = np.concatenate([b.m for b in balls], axis=axis)
+    if all(b.r is None for b in balls):
+        return _ball(m, None)
+    return _ball(m, np.concatenate([b.rad() if b.r is None else np.broadcast_to(b.r, b.m.shape)
+                                    for b in balls], axis=axis))
 
 
-def _fresh(r: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """A writable copy of the radii ``r`` broadcast to cover the midpoints ``c``."""
-    shape = np.broadcast_shapes(r.shape, c.shape)
-    return np.array(np.broadcast_to(r, shape)) if shape != r.shape else r.copy()
+def _add_slices(a: np.ndarray) -> np.ndarray:
+    """a[0] + a[1] + ... (a fresh array)."""
+    if len(a) > 8:
+        return np.sum(a, axis=0)
+    out = a[0] + a[1] if len(a) > 1 else a[0].copy()
+    for j in range(2, len(a)):
+        out += a[j]
+    return out
 
 
-def _fin_add(r: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Radius of a sum: the propagated ``r`` (a fresh array) + fl(u|c|), times PHI."""
-    t = np.abs(c)
-    t *= U
-    r += t
-    r *= PHI
+def _iadd(r: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """r + t, in place in ``r`` (a fresh array) when t broadcasts to r's shape."""
+    if t.ndim <= r.ndim and r.shape[r.ndim - t.ndim:] == t.shape:
+        r += t
+        return r
+    return r + t
+
+
+def _exact_rad(c: np.ndarray) -> np.ndarray:
+    """Radius of one correctly rounded operation on exact operands: u|c| (+ underflow)."""
+    r = np.abs(c)
+    r *= _UPHI
+    r += ETA
     return r
 
 
-def _fin_mul(r: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Radius after products/quotients: (``r`` (fresh) + u|c|) PHI + ETA."""
+def _sum_like(c, ar, br) -> Ball:
+    """Radius of a sum or difference ``c``: (ra + rb) PHI + fl(u|c|) PHI (no ETA needed)."""
+    t = np.abs(c)
+    t *= _UPHI
+    if ar is None and br is None:
+        return _ball(c, t)
+    r = ar * PHI if br is None else (br * PHI if ar is None else ar + br)
+    if ar is not None and br is not None:
+        r *= PHI
+    return _ball(c, _iadd(r, t))
+
+
+def _fin(r: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Radius after a product or quotient: (``r`` (fresh) + u|c|) PHI + ETA."""
     t = np.abs(c)
     t *= U
-    r += t
+    r = _iadd(r, t)
     r *= PHI
     r += ETA
     return r
 
 
 def _div(am, ar, b: Ball) -> Ball:
-    """<am, ar> / b (``ar`` None for an exact numerator). For y in b and d = |mb| - rb > 0:
+    """<am, ar> / b (``ar`` None: exact numerator), b with a radius. For y in b and
+    d = |mb| - rb > 0, with c = fl(am/mb), |am/mb| <= |c| (1 + u) + 2^-1075:
 
-        |x/y - am/mb| <= ar/d + |am/mb| rb/d,   |am/mb| <= |c| (1 + u) + 2^-1075,
+        |x/y - c| <= ar/d + |am/mb| rb/d + |am/mb - c|  <=  (ar/d + (|c| + ETA)(q + u)) PHI + ETA,
 
-    evaluated as ar/d + |c| (rb/d + ETA) so that no underflow error is amplified. Balls
-    with rb > |mb|/2 (q = rb/d > 1), a NaN or d <= 0 give an infinite radius."""
+    q = fl(rb/d) (its underflow error is absorbed by the ETA q term). d <= 0 (a ball that
+    contains 0) gives q = inf or NaN, hence an infinite or NaN radius."""
     c = am / b.m
     d = np.abs(b.m)
     d = d - b.r
     np.maximum(d, 0.0, out=d)
     q = b.r / d
-    r = q + ETA
-    r = r * np.abs(c)
+    q += U
+    t = np.abs(c)
+    t += ETA
+    r = q * t
     if ar is not None:
-        r = r + ar / d
-    r = _fin_mul(r, c)
-    return Ball(c, np.where(q <= 1.0, r, _INF))
+        r = _iadd(r, ar / d) if np.ndim(ar) <= r.ndim else r + ar / d
+    r *= PHI
+    r += ETA
+    return _ball(c, r)
 
 
 def _sqrt(a: Ball) -> Ball:
-    """For m > 0 and y >= 0 in the ball: |sqrt(y) - sqrt(m)| <= r / (sqrt(m) + sqrt(max(m - r, 0)))
-    (the denominator's computed value is within (1 + u)^3 of the exact one). IEEE sqrt is
-    correctly rounded: |c - sqrt(m)| <= u c. m <= 0 gives a NaN or infinite radius."""
+    """For an exact argument known to be >= 0 (the cable model takes square roots of sums of
+    squares only), m > 0 and y >= 0 in the ball: |sqrt(y) - sqrt(m)| <= r / (sqrt(m) + sqrt(max(m - r, 0)))
+    (the computed denominator is within (1 + u)^3 of the exact one). IEEE sqrt is correctly
+    rounded: |c - sqrt(m)| <= u c. m <= 0 gives a NaN or infinite radius (unless exact)."""
     c = np.sqrt(a.m)
+    if a.r is None:
+        return _ball(c, _exact_rad(c))
     t = a.m - a.r
     np.maximum(t, 0.0, out=t)
     np.sqrt(t, out=t)
     t += c
-    return Ball(c, _fin_mul(a.r / t, c))
+    return _ball(c, _fin(a.r / t, c))
 
 
 def _asinh(a: Ball) -> Ball:
     """asinh' = 1/sqrt(1 + y^2) <= 1/max(1, |y|): |asinh(y) - asinh(m)| <= r / max(1, |m| - r);
-    the midpoint errs by at most ASINH_ULPS ulps (<= 2 ASINH_ULPS u|c|, or that many
-    subnormal ulps: 4 ETA)."""
+    the midpoint errs by at most ASINH_ULPS ulps (<= 2 ASINH_ULPS u |c|, or that many
+    subnormal ulps: <= 4 ETA)."""
     c = np.arcsinh(a.m)
-    t = np.abs(a.m)
-    t = t - a.r
-    np.maximum(t, 1.0, out=t)
-    r = a.r / t
     e = np.abs(c)
     e *= 2 * ASINH_ULPS * U
-    r += e
-    r *= PHI
-    r += 4 * ETA
-    return Ball(c, r)
+    if a.r is not None:
+        t = np.abs(a.m)
+        t = t - a.r
+        np.maximum(t, 1.0, out=t)
+        t = a.r / t
+        e = _iadd(t, e)
+    e *= PHI
+    e += 4 * ETA
+    return _ball(c, e)

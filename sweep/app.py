@@ -23,7 +23,7 @@ from solvers.robot import CONF_DIR, load_robot
 from . import optuna_sweeper  # noqa: F401  (registers hydra/sweeper=cdpr_optuna)
 from .config import SweepConfig, register
 from .data import Dataset, generate
-from .jobs import JobStore, atomic_write_bytes, job_key
+from .jobs import JobStore, atomic_write_bytes, atomic_write_json, job_key
 from .mcaplog import McapLog
 from .score import score_prediction
 from .space import Architecture
@@ -150,6 +150,28 @@ def _save_outcomes(path: Path, names: list[str], converged: list, iterations: li
     atomic_write_bytes(path, buf.getvalue())
 
 
+#: Seconds between checks while another process holds a job's claim (see :func:`run_job`).
+BUSY_POLL_S = 2.0
+
+
+class JobFailed(RuntimeError):
+    """A job whose function raised; its error is recorded in ``jobs/<key>/error.json``."""
+
+
+def record_failure(cfg: DictConfig, exc: BaseException) -> Path:
+    """Record a job that failed before it had a key (e.g. a bad config value) under
+    ``results/<name>/failed/<hash of its overrides>.json``."""
+    import traceback
+
+    from hydra.core.hydra_config import HydraConfig
+
+    overrides = list(HydraConfig.get().overrides.task) if HydraConfig.initialized() else []
+    path = Path(cfg.results_root) / cfg.name / "failed" / f"{job_key({'overrides': overrides})}.json"
+    atomic_write_json(path, {"overrides": overrides, "type": type(exc).__name__, "message": str(exc),
+                             "traceback": traceback.format_exc()})
+    return path
+
+
 def run_job(cfg: SweepConfig, progress: bool = False) -> dict[str, Any]:
     """Run (or reuse) the job of ``cfg``; returns ``{"key", "status", "rows", "objective"}``."""
     archs = architectures(cfg)
@@ -158,7 +180,23 @@ def run_job(cfg: SweepConfig, progress: bool = False) -> dict[str, Any]:
     identity = job_identity(cfg, archs)
     key = job_key(identity)
     store = JobStore(Path(cfg.results_root) / cfg.name)
-    result = store.run(key, identity, lambda d: _train_and_score(d, key, cfg, archs, train_set, verify_set))
+
+    def attempt():
+        return store.run(key, identity, lambda d: _train_and_score(d, key, cfg, archs, train_set, verify_set),
+                         raise_errors=False)
+
+    result = attempt()
+    if result.status == "busy":
+        # Another live process runs this very job: two concurrent Optuna trials drew the same
+        # architecture, or a task of an earlier launch of the sweep still runs. Wait for it and
+        # reuse its result (or take the job over once its claim is released or stale).
+        print(f"job {key}: running in another process ({store.job_dir(key) / JobStore.CLAIM}); waiting",
+              flush=True)
+        while result.status == "busy":
+            time.sleep(BUSY_POLL_S)
+            result = attempt()
+    if result.status == "failed":
+        raise JobFailed(f"job {key} failed: {result.error['type']}: {result.error['message']}")
     rows = result.metrics or []
     values = [r.get(cfg.objective) for r in rows if r.get(cfg.objective) is not None]
     return {"key": key, "status": result.status, "rows": rows,
@@ -168,7 +206,13 @@ def run_job(cfg: SweepConfig, progress: bool = False) -> dict[str, Any]:
 @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base=None)
 def task(cfg: DictConfig) -> float:
     """One Hydra job; returns the objective for the Optuna sweeper."""
-    out = run_job(_as_config(cfg))
+    try:
+        out = run_job(_as_config(cfg))
+    except JobFailed:
+        raise
+    except Exception as exc:
+        record_failure(cfg, exc)
+        raise
     print(f"job {out['key']}: {out['status']}, {len(out['rows'])} models, {cfg.objective} = {out['objective']:.4g}")
     return out["objective"]
 

@@ -141,6 +141,74 @@ def _cmd_synth(args) -> int:
     return 0
 
 
+def _cmd_results(args) -> int:
+    from .results import format_table, load, load_optuna, query
+
+    if args.optuna:
+        if len(args.run_dirs) != 1:
+            raise UsageError("--optuna reads the study of one sweep folder")
+        table = load_optuna(args.run_dirs[0], storage=args.storage)
+    else:
+        table = load(*args.run_dirs)
+    try:
+        sort = args.sort.split(",") if args.sort else None
+        out = query(table, where=args.where, sort=sort, top=args.top, group_by=args.group_by)
+    except (SyntaxError, NameError, KeyError, TypeError) as exc:
+        raise UsageError(f"--where {args.where!r}: {exc}") from None
+    print(format_table(out, args.format, args.cols))
+    return 0
+
+
+def _cmd_report(args) -> int:
+    from .report import write_report
+
+    print(f"wrote {write_report(args.run_dir, args.out)}")
+    return 0
+
+
+def _cmd_workspace(args) -> int:
+    from solvers.robot import load_robot
+    from solvers.strategy import Strategy
+
+    from .plots import workspace_map
+    from .tables import write_table
+    from .workspace import grid_poses, solve_workspace, workspace_mass_limits
+
+    robot = load_robot(args.robot, args.cable, d=args.d)
+    strategy = Strategy.load(args.strategy) if args.strategy else None
+    if strategy is not None and (strategy.problem != "ik" or strategy.robot != robot.name):
+        raise UsageError(f"{args.strategy} is a {strategy.problem} strategy of {strategy.robot}; "
+                         f"the workspace needs an ik strategy of {robot.name}")
+    d = robot.anchors[1, 0] if robot.planar else None
+    z = args.z or ([-1.0, -0.5 * d] if robot.planar else [-4.0, -10.0, -20.0])  # paper V.A.2 workspace for 2-1
+    poses = grid_poses(robot, z, args.n) if not robot.planar else grid_poses(robot, np.linspace(min(z), max(z), args.n), args.n)
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    frame = solve_workspace(robot, poses, args.M, strategy)
+    if robot.planar:
+        frame = workspace_mass_limits(robot, frame)
+    elapsed = time.perf_counter() - t0
+    stem = f"workspace_{robot.name}_M{args.M:g}"
+    write_table(frame, out / f"{stem}.csv")
+    maps = [("T_max", "max cable tension (N)"), ("tension_ratio", "tension ratio max/min"),
+            ("clearance", "lowest cable point below B (m)"), ("newton_calls", "Newton calls")]
+    if robot.planar:
+        maps.append(("M_limit", "mass limit at the pose (kg)"))
+    for col, label in maps:
+        workspace_map(robot, frame, col, out / f"{stem}_{col}.png", label=label)
+    ok = frame["status"] == "ok"
+    top = frame.loc[frame["T_max"].idxmax()]
+    where = ", ".join(f"{n} = {top[n]:.3f}" for n in robot.pose_names)
+    print(f"{len(frame)} poses in {elapsed:.2f} s: {int(ok.sum())} ok, {int((~ok).sum())} not; "
+          f"max tension {top['T_max']:.1f} N (cable {int(top['T_max_cable'])}) at {where}; "
+          f"max tension ratio {frame['tension_ratio'].max():.3g}; max clearance {frame['clearance'].max():.3g} m; "
+          f"mean Newton calls {frame['newton_calls'].mean():.3f}")
+    if robot.planar:
+        print(f"mass limit over the grid: {frame['M_limit'].max():.4g} kg")
+    print(f"wrote {out / stem}.csv and {len(maps)} maps")
+    return 0
+
+
 def _cmd_mcap(args) -> int:
     from .mcaplog import format_summary, summary
 
@@ -198,6 +266,34 @@ def build_parser() -> argparse.ArgumentParser:
     y.add_argument("--install", metavar="NAME", default=None, help="also write conf/strategy/NAME.yaml")
     y.set_defaults(func=_cmd_synth)
 
+    r = sub.add_parser("results", help="query results tables of sweeps")
+    r.add_argument("run_dirs", nargs="*", default=["results/*"], help="sweep folders or globs (default results/*)")
+    r.add_argument("--where", default=None, help="pandas expression, e.g. \"layers >= 3 and activation_1 == 'celu'\"")
+    r.add_argument("--sort", default=None, help="comma-separated columns, -col for descending")
+    r.add_argument("--top", type=int, default=None)
+    r.add_argument("--cols", nargs="+", default=None)
+    r.add_argument("--group-by", nargs="+", default=None)
+    r.add_argument("--format", choices=["table", "csv", "json", "markdown"], default="table")
+    r.add_argument("--optuna", action="store_true", help="the sweep's Optuna trials joined with its results")
+    r.add_argument("--storage", default=None, help="Optuna storage (default journal:RUN_DIR/optuna.journal)")
+    r.set_defaults(func=_cmd_results)
+
+    rp = sub.add_parser("report", help="markdown summary and PNG plots of a sweep")
+    rp.add_argument("run_dir")
+    rp.add_argument("--out", default=None, help="folder (default RUN_DIR/report)")
+    rp.set_defaults(func=_cmd_report)
+
+    ws = sub.add_parser("workspace", help="workspace key indicators: exact IK over a grid, CSV and maps")
+    ws.add_argument("--robot", default="cdpr31")
+    ws.add_argument("--cable", default="dyneema4")
+    ws.add_argument("--d", type=float, default=None)
+    ws.add_argument("--M", type=float, default=10.0, help="load mass (kg)")
+    ws.add_argument("--z", type=float, nargs="+", default=None, help="z-slices (3-1) or z range ends (2-1)")
+    ws.add_argument("--n", type=int, default=41, help="grid points per axis")
+    ws.add_argument("--strategy", default=None, help="an ik strategy YAML (default S_r + robust)")
+    ws.add_argument("--out", default="results/workspace")
+    ws.set_defaults(func=_cmd_workspace)
+
     mc = sub.add_parser("mcap", help="MCAP logs")
     mc_sub = mc.add_subparsers(dest="mcap_command", required=True)
     ms = mc_sub.add_parser("summary", help="topics, message counts and time range of a file")
@@ -216,6 +312,8 @@ def main(argv: list[str] | None = None) -> int:
         from .launch import launch
 
         return launch(argv[1:])
+    argv = [f"--sort={argv[i + 1]}" if a == "--sort" and i + 1 < len(argv) else a
+            for i, a in enumerate(argv) if not (i > 0 and argv[i - 1] == "--sort")]  # --sort -col
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

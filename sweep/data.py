@@ -509,7 +509,7 @@ def _label_all(spec: DatasetSpec, robot: Robot, progress: bool, batch_size: int)
     reasons, parts = [], []
     if spec.kind != "random":
         X, pre = _grid(spec, robot)
-        with tqdm(total=len(X), desc=spec.name, unit="row", disable=not progress) as bar:
+        with tqdm(total=len(X), desc=spec.name, unit="row", disable=None if progress else True, mininterval=1.0) as bar:
             for start in range(0, len(X), batch):
                 r, cols = label(X[start:start + batch], pre[start:start + batch])
                 reasons.append(r)
@@ -520,7 +520,7 @@ def _label_all(spec: DatasetSpec, robot: Robot, progress: bool, batch_size: int)
         rng = np.random.default_rng(spec.seed)
         width = _uniform_width(spec, robot)
         kept = drawn = 0
-        with tqdm(total=spec.size, desc=spec.name, unit="row", disable=not progress) as bar:
+        with tqdm(total=spec.size, desc=spec.name, unit="row", disable=None if progress else True, mininterval=1.0) as bar:
             while kept < spec.size:
                 if drawn >= _MAX_OVERSAMPLING * spec.size:
                     raise RuntimeError(f"{spec.name}: only {kept} of {spec.size} rows kept from {drawn} candidates "

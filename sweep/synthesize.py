@@ -99,6 +99,9 @@ def heldout_check(strategy: Strategy, X: np.ndarray) -> dict[str, Any]:
         "time_us_per_solve": float(alone.time_us[valid].mean()) if valid.any() else float("nan"),
         "coverage": curve,
     }
+    rigid = Strategy(problem=strategy.problem, robot=strategy.robot, cable=strategy.cable, d=strategy.d,
+                     newton=strategy.newton)
+    figures["sr_success"] = float(np.mean(rigid.solve(X[valid], robot=robot, fallback=False, certify=False).success))
     if figures["failures"]:
         rescued = strategy.solve(X[alone.status == "failed"], robot=robot, fallback=True, certify=False)
         figures["fallback_solved"] = int(np.sum(rescued.status == "ok"))

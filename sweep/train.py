@@ -182,7 +182,7 @@ def train_many(
     stacks = [_Stack(indices, specs, seeds, cfg) for _, indices in sorted(by_shape.items())]
 
     curves: list[list[float]] = [[] for _ in specs]
-    bar = tqdm(range(cfg.epochs), desc=f"train {len(specs)} MLPs", unit="epoch", disable=not progress)
+    bar = tqdm(range(cfg.epochs), desc=f"train {len(specs)} MLPs", unit="epoch", disable=None if progress else True, mininterval=1.0)
     for epoch in bar:
         for stack in stacks:
             losses = stack.run_epoch(Xs, Ys, cfg.batch_size)

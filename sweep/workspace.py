@@ -13,7 +13,7 @@ from solvers.cable import lowest_point, tensions
 from solvers.robot import Robot
 from solvers.strategy import Strategy
 
-__all__ = ["grid_poses", "key_indicators", "solve_workspace"]
+__all__ = ["grid_poses", "key_indicators", "solve_workspace", "workspace_mass_limits"]
 
 
 def grid_poses(robot: Robot, z_slices, n: int = 41, margin: float = 0.02) -> np.ndarray:
@@ -63,3 +63,12 @@ def solve_workspace(robot: Robot, poses: np.ndarray, M: float, strategy: Strateg
     X = np.column_stack([poses, np.full(len(poses), float(M))])
     res = strategy.solve(X, robot=robot, certify=certify)
     return key_indicators(robot, res.to_frame())
+
+
+def workspace_mass_limits(robot: Robot, frame: pd.DataFrame) -> pd.DataFrame:
+    """2-1: adds ``M_limit`` (kg), the mass above which no cable dips below B at each pose."""
+    from solvers.mass_limit import mass_at_pose
+
+    out = frame.copy()
+    out["M_limit"] = mass_at_pose(robot, frame[["x", "z"]].to_numpy()).M
+    return out

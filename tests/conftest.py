@@ -114,3 +114,16 @@ def pytest_runtest_setup(item: pytest.Item) -> None:
 
 def pytest_report_header(config: pytest.Config) -> list[str]:
     return [f"service tests: CDPR_REQUIRE_SERVICES={'1 (fail if missing)' if services_required() else '0 (skip if missing)'}"]
+
+
+@pytest.fixture(scope="session")
+def smoke_run(tmp_path_factory):
+    """The smoke sweep (12 jobs), run once per session with the basic launcher:
+    ``(results_root, completed_process)``."""
+    import sys
+
+    root = tmp_path_factory.mktemp("smoke")
+    proc = subprocess.run([sys.executable, "-m", "sweep.cli", "sweep", "-m", "experiment=smoke",
+                           f"results_root={root}"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return root, proc

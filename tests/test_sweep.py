@@ -32,11 +32,9 @@ def table(root: Path) -> pd.DataFrame:
     return pd.read_parquet(root / "smoke" / "results.parquet")
 
 
-@pytest.fixture(scope="module")
-def basic_run(tmp_path_factory):
-    root = tmp_path_factory.mktemp("basic")
-    proc = run_sweep(root)
-    return root, proc
+@pytest.fixture
+def basic_run(smoke_run):
+    return smoke_run
 
 
 def test_smoke_sweep_results_and_curves(basic_run):
