@@ -311,6 +311,10 @@ def _test(fm, fr, entries, blocks, r) -> np.ndarray:
     blocks of J(X) as (rows, cols, Ball or exact float); ``blocks`` = (kind, b, c, e, f, nT):
     the midpoints of d(r_h, r_v)/d(Fx, Fz) (k, N) and of the horizontal equilibrium rows in
     the Fx columns (k, ph, N), for the approximate inverse.
+
+    The block elimination is not pivoted: a nearly singular per-cable block (a taut,
+    nearly inextensible cable) can make its Y inaccurate although J is well conditioned.
+    Rows that fail with a large |I - Y Jm| r are tried again with Y from LAPACK.
     """
     kind, b, c, e, f, nT = blocks
     k, n = fm.shape
@@ -320,7 +324,7 @@ def _test(fm, fr, entries, blocks, r) -> np.ndarray:
     Jm, Jr, Y, C = _workspace(kind, k, n)
     _fill(Jm, Jr, entries)
     _approx_inverse(Y, kind, Jm, b, c, e, f, nT, N, p)
-    # w = fr + g |fm| + (Jr + g |Jm|) r
+    # w = fr + g |fm| + (Jr + g |Jm|) r: all but the preconditioner's share
     np.abs(Jm, out=C)
     C *= g
     C += Jr
@@ -329,11 +333,26 @@ def _test(fm, fr, entries, blocks, r) -> np.ndarray:
     t = np.abs(fm)
     t *= g
     w += t
+    ok, c_share = _bound(Y, Jm, C, fm, w, r)
+    retry = ~ok & ~(c_share <= 1e-6)  # also a NaN: e.g. an exactly singular 2x2 block
+    if retry.any():
+        idx = np.flatnonzero(retry)
+        Yl = _lapack_inverse(Jm[idx])
+        ok[idx], _ = _bound(Yl, Jm[idx], np.empty_like(Yl), fm[idx], w[idx], r[idx])
+    return ok
+
+
+def _bound(Y, Jm, C, fm, w, r) -> tuple[np.ndarray, np.ndarray]:
+    """T = |fl(Y fm)| + |fl(Y Jm - I)| r + |Y| w, the test T SAFE + TINY < r (k,), and the
+    largest share max_i (|fl(Y Jm - I)| r)_i / r_i of the preconditioner's inaccuracy.
+    Overwrites ``Y`` with |Y| and ``C`` (k, n, n)."""
+    k, n = fm.shape
     T = np.abs(_matvec(Y, fm))  # |fl(Y fm)|
     np.matmul(Y, Jm, out=C)
-    C.reshape(k, n * n)[:, ::n + 1] -= 1.0  # fl(Y Jm - I) (C is a contiguous buffer view)
+    C.reshape(k, n * n)[:, ::n + 1] -= 1.0  # fl(Y Jm - I) (C is contiguous)
     np.abs(C, out=C)
-    T += _matvec(C, r)  # |fl(I - Y Jm)| r
+    Cr = _matvec(C, r)  # |fl(I - Y Jm)| r
+    T += Cr
     np.abs(Y, out=Y)
     T += _matvec(Y, w)  # |Y| (fr + g |fm| + (Jr + g |Jm|) r)
     T *= SAFE
@@ -342,7 +361,25 @@ def _test(fm, fr, entries, blocks, r) -> np.ndarray:
     big = max(np.max(Y), np.max(r))
     if not big < BIG:  # also NaN
         ok &= (np.max(Y.reshape(k, -1), axis=1) < BIG) & (np.max(r, axis=1) < BIG)
-    return ok
+    Cr /= r
+    return ok, np.max(Cr, axis=1)
+
+
+def _lapack_inverse(A: np.ndarray) -> np.ndarray:
+    """Inverses by LU with partial pivoting; singular or non-finite rows give NaN."""
+    good = np.all(np.isfinite(A), axis=(1, 2))
+    A = np.where(good[:, None, None], A, np.eye(A.shape[-1]))
+    try:
+        Y = np.linalg.inv(A)
+    except np.linalg.LinAlgError:
+        Y = np.full(A.shape, np.nan)
+        for j in range(len(A)):
+            try:
+                Y[j] = np.linalg.inv(A[j])
+            except np.linalg.LinAlgError:
+                pass
+    Y[~good] = np.nan
+    return Y
 
 
 def _approx_inverse(Y, kind, Jm, b, c, e, f, nT, N, p) -> None:
@@ -352,7 +389,7 @@ def _approx_inverse(Y, kind, Jm, b, c, e, f, nT, N, p) -> None:
     J z = g: per cable [b c; e f] (zx, zz) = (gh, gv) - (Hh, Hv) zH, i.e. (zx, zz) =
     [P Q; R S] (gh, gv) + (Gx, Gz) zH; the equilibrium rows then give the Schur system
     A zH = ge - Mh gh - Mv gv, A = E0 + [nT; 0] Gx + [0; 1^T] Gz (p x p, by the adjugate):
-    zH = W (ge - [Mh Mv] (gh, gv)) with W = A^-1.
+    zH = W (ge - [Mh Mv] (gh, gv)) with W = A^-1, Mh = [nT P; R^T], Mv = [nT Q; S^T].
     """
     k = len(Y)
     ph = p - 1
@@ -375,14 +412,13 @@ def _approx_inverse(Y, kind, Jm, b, c, e, f, nT, N, p) -> None:
         A[:, :ph] = nT @ Gx + Jm[:, 2 * N:2 * N + ph, :p]
         A[:, ph] = Gz.sum(axis=1)
     W = _inv_small(A)
-    M = np.empty((k, p, 2 * N))  # [Mh Mv]
-    M[:, :ph, :N] = nT * P[:, None, :]
-    M[:, :ph, N:] = nT * Q[:, None, :]
-    M[:, ph, :N] = R
-    M[:, ph, N:] = S
+    M = np.empty((k, p, 2 * N))  # -[Mh Mv]
+    M[:, :ph, :N] = nT * (-P)[:, None, :]
+    M[:, :ph, N:] = nT * (-Q)[:, None, :]
+    M[:, ph, :N] = -R
+    M[:, ph, N:] = -S
     YH = np.empty((k, p, n))
     np.matmul(W, M, out=YH[:, :, :2 * N])
-    np.negative(YH[:, :, :2 * N], out=YH[:, :, :2 * N])
     YH[:, :, 2 * N:] = W
     if kind == "ik":
         Yx, Yz = be[:, :, None] * YH, et[:, :, None] * YH

@@ -7,6 +7,7 @@ has a ``strategy.yaml``) and the workspace maps found in the run folder.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -74,7 +75,7 @@ def write_report(run_dir: str | Path, out: str | Path | None = None, top: int = 
                   for k, v in h.items() if k != "coverage"]
         lines.append("")
     images += sorted(p for p in run_dir.glob("workspace*.png"))
-    lines += ["## Plots", ""] + [f"![{p.stem}]({p.resolve()})" for p in images]
+    lines += ["## Plots", ""] + [f"![{p.stem}]({os.path.relpath(p, out)})" for p in images]
     md = out / "report.md"
     md.write_text("\n".join(lines) + "\n")
     return md

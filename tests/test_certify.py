@@ -10,7 +10,7 @@ import mpmath
 import numpy as np
 import pytest
 
-from solvers import load_robot, solve_dk, solve_ik
+from solvers import load_cable, load_robot, solve_dk, solve_ik
 from solvers.certify import _fp_environment_ok, _krawczyk_dense, enclosures, krawczyk
 from solvers.interval import ASINH_ULPS, Ball, concatenate
 from solvers.systems import DKSystem, IKSystem
@@ -18,6 +18,8 @@ from solvers.systems import DKSystem, IKSystem
 from helpers import random_masses, random_poses
 
 LD = np.longdouble
+#: the references need a wider format than binary64 (x87 extended on x86-64 Linux)
+needs_long_double = pytest.mark.skipif(np.finfo(LD).nmant < 63, reason="np.longdouble is binary64 here")
 CASES = [("cdpr31", "ik"), ("cdpr31", "dk"), ("cdpr21", "ik"), ("cdpr21", "dk")]
 EPS = 1e-8
 
@@ -83,16 +85,37 @@ def test_a_bad_preconditioner_is_measured_not_trusted(robot_name, problem, monke
     import solvers.certify as certify
 
     system, x = _roots(robot_name, problem)
-    good = certify._approx_inverse
+    good, lapack = certify._approx_inverse, certify._lapack_inverse
 
     def doubled(Y, *args):
         good(Y, *args)
         Y *= 2.0
 
     monkeypatch.setattr(certify, "_approx_inverse", doubled)
+    assert krawczyk(system, x, EPS).all()  # rescued by the LAPACK retry
+    monkeypatch.setattr(certify, "_lapack_inverse", lambda A: 2.0 * lapack(A))
     assert not krawczyk(system, x, EPS).any()
     monkeypatch.setattr(certify, "_approx_inverse", lambda Y, *args: (good(Y, *args), Y.__imul__(1 + 1e-6)))
+    monkeypatch.setattr(certify, "_lapack_inverse", lambda A: np.full(A.shape, np.nan))
     assert krawczyk(system, x, EPS).all()  # a slightly wrong Y is fine: it is measured
+
+
+def test_taut_inextensible_cables_are_certified(monkeypatch):
+    """Nearly singular per-cable blocks (E -> inf, taut): the unpivoted block elimination
+    gives a poor Y for some DK rows, which the LAPACK retry certifies."""
+    import solvers.certify as certify
+
+    robot = load_robot("cdpr31", load_cable("dyneema4", E=1e20))
+    rng = np.random.default_rng(3)
+    pose, M = random_poses(robot, 2000, rng), random_masses(robot, 2000, rng)
+    ik = solve_ik(robot, pose, M, certify=False)
+    L0, M = ik.x[:, :3], M
+    dk = solve_dk(robot, L0, M, certify=False)
+    ok = dk.status == "ok"
+    system, x = DKSystem(robot, L0[ok], M[ok]), dk.x[ok]
+    assert krawczyk(system, x, EPS).all()
+    monkeypatch.setattr(certify, "_lapack_inverse", lambda A: np.full(A.shape, np.nan))
+    assert not krawczyk(system, x, EPS).all()
 
 
 @pytest.mark.parametrize("robot_name, problem", CASES)
@@ -122,6 +145,7 @@ def _inside_f64(ref, m, r):
     return _inside(ref, m, r, 2.0 ** -52)
 
 
+@needs_long_double
 @pytest.mark.parametrize("robot_name, problem", CASES)
 @pytest.mark.parametrize("rel", [1e-9, 1e-6, 1e-3])
 def test_enclosures_contain_residual_and_jacobian_values(robot_name, problem, rel):
@@ -177,6 +201,7 @@ def _sample(rng, b: Ball):
     return LD(1) * b.m + LD(1) * t * b.rad()
 
 
+@needs_long_double
 @pytest.mark.parametrize("rel", [0.0, 1e-12, 1e-6, 0.3])
 def test_ball_operations_enclose_the_exact_results(rel):
     rng = np.random.default_rng(7)
@@ -208,6 +233,7 @@ def test_ball_division_by_a_ball_around_zero_has_no_information():
     assert np.isfinite(q.rad()[1])
 
 
+@needs_long_double
 def test_ball_sums_where_and_concatenate():
     rng = np.random.default_rng(3)
     a = _random_ball(rng, (500, 3))

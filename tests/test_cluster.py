@@ -336,9 +336,11 @@ def test_smoke_sweep_on_slurm_matches_basic_launcher(cluster: Cluster, tmp_path:
     for key in JobStore(root).done_keys():
         files = lambda r: sorted(str(p.relative_to(r)) for p in (r / "jobs" / key).rglob("*") if not p.name.startswith("."))  # noqa: E731
         assert files(root) == files(a_root), key
-    for num in range(SMOKE_JOBS):  # the same Hydra job folders with the same overrides
-        assert (root / "hydra" / str(num) / ".hydra" / "overrides.yaml").read_text() == \
-            (a_root / "hydra" / str(num) / ".hydra" / "overrides.yaml").read_text()
+    def overrides(r: Path, num: int) -> list[str]:
+        lines = (r / "hydra" / str(num) / ".hydra" / "overrides.yaml").read_text().splitlines()
+        return [line for line in lines if "results_root=" not in line and "hydra.launcher" not in line]
+    for num in range(SMOKE_JOBS):  # the same Hydra job folders with the same job overrides
+        assert overrides(root, num) == overrides(a_root, num), num
     a = _assert_complete_sweep(a_root).set_index("model_id").sort_index()
     b = _assert_complete_sweep(root).set_index("model_id").sort_index()
     assert list(a.index) == list(b.index)
@@ -491,11 +493,16 @@ def test_fault_then_relaunch_loses_and_duplicates_nothing(cluster: Cluster, tmp_
         assert rc == 0, _tail(first.log)
     else:
         # submitit would wait forever for the results of the killed tasks: kill the sweeping
-        # process (its whole process group) and relaunch. The surviving tasks of the first
-        # array keep running; the relaunch waits for their jobs instead of redoing them.
+        # process (its whole process group) and relaunch.
         time.sleep(2.0)
         assert first.poll() is None, "the first launch should be stuck on the lost tasks"
         Cluster.kill(first)
+        if fault == "kill9":
+            # The clean way: also cancel what is left of the first array before relaunching.
+            cluster.cancel_all()
+            assert not _squeue(cluster.name)
+        # After scancel the rest of the first array keeps running next to the relaunch: a task
+        # of the relaunch that meets a job still being trained waits for it instead of redoing it.
     done_before = _done_stamps(store)
     assert 2 <= len(done_before) <= SMOKE_JOBS
 
