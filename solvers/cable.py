@@ -72,7 +72,7 @@ def jacobian(L0, Fx, Fz, w, EA):
     Returns a tuple ``((dh_dL0, dh_dFx, dh_dFz), (dv_dL0, dv_dFx, dv_dFz))`` of arrays.
     ``dr/dh = -1`` and ``dr/dv = -1`` are left to the caller.
     """
-    return _evaluate(L0, Fx, Fz, 0.0, 0.0, w, EA, jacobian=True)[1]
+    return _evaluate(L0, Fx, Fz, 0.0, 0.0, w, EA, jacobian=True, residual=False)[1]
 
 
 def residual_and_jacobian(L0, Fx, Fz, h, v, w, EA):
@@ -80,7 +80,7 @@ def residual_and_jacobian(L0, Fx, Fz, h, v, w, EA):
     return _evaluate(L0, Fx, Fz, h, v, w, EA, jacobian=True)
 
 
-def _evaluate(L0, Fx, Fz, h, v, w, EA, jacobian: bool):
+def _evaluate(L0, Fx, Fz, h, v, w, EA, jacobian: bool, residual: bool = True):
     c, fx2, ta, tb, s = _core(L0, Fx, Fz, w)
     wl = w * L0
     sgn = np.sign(_mid(Fx))
@@ -88,8 +88,10 @@ def _evaluate(L0, Fx, Fz, h, v, w, EA, jacobian: bool):
     fs = fx2 + s
     d_asinh = sgn * np.arcsinh(wl * fs / (fx2 * sum_t))  # asinh(Fz/Fx) - asinh(c/Fx)
     inv_ea = 1.0 / EA
-    r_h = Fx * L0 * inv_ea + Fx * d_asinh / w - h
-    r_v = (Fz * L0 - 0.5 * wl * L0) * inv_ea + L0 * (2.0 * Fz - wl) / sum_t - v
+    r_h = r_v = None
+    if residual:
+        r_h = Fx * L0 * inv_ea + Fx * d_asinh / w - h
+        r_v = (Fz * L0 - 0.5 * wl * L0) * inv_ea + L0 * (2.0 * Fz - wl) / sum_t - v
     if not jacobian:
         return (r_h, r_v), None
     absfx = Fx * sgn
