@@ -100,7 +100,9 @@ class SweepConfig:
     bundle: int = -1  # -1: train ``arch`` (Optuna); k >= 0: the k-th bundle of ``space``
     objective: str = "newton_success"  # the value a job returns to the Optuna sweeper (mean over its models)
     results_root: str = "results"
-    torch_threads: int = 0  # 0: torch's default
+    # torch threads per job; 1 because jobs usually run side by side (joblib, SLURM arrays):
+    # measured here, 2 threads on a busy 2-core machine cost 4x the CPU time of 1. 0: torch's default
+    torch_threads: int = 1
 
 
 def register() -> None:

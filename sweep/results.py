@@ -15,7 +15,7 @@ import pandas as pd
 
 from .jobs import JobStore, consolidate
 
-__all__ = ["load", "query", "format_table", "load_optuna", "FORMATS"]
+__all__ = ["load", "query", "format_table", "load_optuna", "load_curves", "FORMATS"]
 
 FORMATS = ("table", "csv", "json", "markdown")
 _DEFAULT_COLS = ["sweep", "model_id", "formulation", "layers", "activations", "final_loss", "newton_success",
@@ -130,3 +130,18 @@ def load_optuna(run_dir: str | Path, storage: str | None = None, study_name: str
 
     trials["model_id"] = trials.apply(model_id, axis=1)
     return trials.merge(results, on="model_id", how="left")
+
+
+def load_curves(run_dir: str | Path) -> pd.DataFrame:
+    """Training curves read back from the jobs' MCAP logs (topic ``/train/epoch``):
+    one row per (model, epoch) with job_key, model_id, epoch, loss, lr, elapsed_s and
+    ``loss_<variable>`` columns."""
+    from .mcaplog import read
+
+    rows = []
+    for path in sorted(Path(run_dir).glob("jobs/*/train.mcap")):
+        for _, msg, _ in read(path, topics=["/train/epoch"]):
+            per_var = {f"loss_{k}": v for k, v in msg["loss_per_variable"].items()}
+            rows.append({k: msg[k] for k in ("job_key", "model_id", "epoch", "loss", "lr", "elapsed_s")} | per_var)
+    return pd.DataFrame(rows)
+
