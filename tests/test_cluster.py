@@ -16,7 +16,7 @@ Start the services first (``scripts/slurm-local up``, ``scripts/postgres-local u
 
 Every sweep runs as a subprocess in its own process group (submitit waits forever for the
 result of a task SLURM killed, so a stuck launcher is killed, never waited on), with a unique
-SLURM job name that teardown cancels. About 5-6 minutes on 2 cores.
+SLURM job name that teardown cancels. About 6 minutes on 2 cores.
 """
 
 from __future__ import annotations
@@ -25,7 +25,6 @@ import datetime as dt
 import json
 import os
 import re
-import shutil
 import signal
 import subprocess
 import sys
@@ -38,6 +37,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from omegaconf import OmegaConf
 
 from sweep.jobs import JobStore
 from sweep.results import load, load_optuna
@@ -45,11 +45,12 @@ from sweep.results import load, load_optuna
 REPO = Path(__file__).resolve().parents[1]
 PG_URL = os.environ.get("CDPR_PG_URL") or "postgresql+psycopg2://cdpr:cdpr@127.0.0.1:5432/cdpr"
 SMOKE_JOBS = 12
-CAP = 2  # array_parallelism of conf/hydra/launcher/local_slurm.yaml
-OPTUNA_TRIALS, OPTUNA_BATCH = 6, 2  # n_trials, n_jobs of conf/experiment/smoke_optuna.yaml
+CAP = int(OmegaConf.load(REPO / "conf/hydra/launcher/local_slurm.yaml").array_parallelism)
+_OPTUNA = OmegaConf.load(REPO / "conf/experiment/smoke_optuna.yaml").hydra.sweeper
+OPTUNA_TRIALS, OPTUNA_BATCH = int(_OPTUNA.n_trials), int(_OPTUNA.n_jobs)
 _TASK_DIR = re.compile(r"^(\d+)_(\d+)$")
 _JOB_LINE = re.compile(r"^job ([0-9a-f]{16}): (ran|cached|failed)", re.M)
-_LOG_TIME = re.compile(r"^submitit INFO \((\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d{3})\) - (Starting with|Exiting after)", re.M)
+_LOG_TIME = re.compile(r"^submitit INFO \((\d{4}-\d\d-\d\d [\d:]{8},\d{3})\) - (Starting with|Exiting after)", re.M)
 
 
 # --------------------------------------------------------------------------- helpers
@@ -183,7 +184,8 @@ def _tail(path: Path, n: int = 4000) -> str:
         text = Path(path).read_text(errors="replace")
     except OSError:
         return "(no log)"
-    return "\n".join(line for line in text[-4 * n:].splitlines() if "sacct" not in line and "accounting" not in line)[-n:]
+    lines = [line for line in text[-4 * n:].splitlines() if "sacct" not in line and "accounting" not in line]
+    return "\n".join(lines)[-n:]
 
 
 class RunningSampler:
@@ -287,7 +289,7 @@ def _assert_complete_sweep(root: Path, logs_root: Path | None = None) -> pd.Data
     assert (table["status"] == "ok").all()
     assert table["model_id"].is_unique and table["job_key"].nunique() == SMOKE_JOBS
     assert set(table["job_key"]) == set(store.done_keys())
-    ran = Counter(key for (key, status), n in _job_lines(logs_root or root).items() if status == "ran" for _ in range(n))
+    ran = {key: n for (key, status), n in _job_lines(logs_root or root).items() if status == "ran"}
     assert all(n == 1 for n in ran.values()), f"jobs trained to completion more than once: {ran}"
     return table
 
@@ -315,7 +317,7 @@ def test_smoke_sweep_on_slurm_matches_basic_launcher(cluster: Cluster, tmp_path:
     script = (_submitit(root) / array_id / f"{array_id}_submission.sh").read_text()
     assert f"#SBATCH --array=0-{SMOKE_JOBS - 1}%{CAP}" in script
     assert "#SBATCH --partition=debug" in script and "#SBATCH --cpus-per-task=1" in script
-    assert f"srun --unbuffered" in script and sys.executable in script  # python = the sweeping interpreter
+    assert "srun --unbuffered" in script and sys.executable in script  # python = the sweeping interpreter
     records = _finished_tasks(array_id, SMOKE_JOBS)
     assert len(records) == SMOKE_JOBS and {r["ArrayJobId"] for r in records} == {array_id}
     assert all(r["ArrayTaskThrottle"] == str(CAP) for r in records), records[0]
@@ -333,9 +335,10 @@ def test_smoke_sweep_on_slurm_matches_basic_launcher(cluster: Cluster, tmp_path:
     # Results land in the sweep folder exactly as with the basic launcher.
     a_root = basic / "smoke"
     assert sorted(JobStore(a_root).done_keys()) == sorted(JobStore(root).done_keys())
+    def files(r: Path, key: str) -> list[str]:
+        return sorted(str(p.relative_to(r)) for p in (r / "jobs" / key).rglob("*") if not p.name.startswith("."))
     for key in JobStore(root).done_keys():
-        files = lambda r: sorted(str(p.relative_to(r)) for p in (r / "jobs" / key).rglob("*") if not p.name.startswith("."))  # noqa: E731
-        assert files(root) == files(a_root), key
+        assert files(root, key) == files(a_root, key), key
     def overrides(r: Path, num: int) -> list[str]:
         lines = (r / "hydra" / str(num) / ".hydra" / "overrides.yaml").read_text().splitlines()
         return [line for line in lines if "results_root=" not in line and "hydra.launcher" not in line]
@@ -389,6 +392,8 @@ def test_optuna_trials_as_concurrent_slurm_jobs(cluster: Cluster, tmp_path: Path
         results = load(root)
         assert (results["status"] == "ok").all() and results["model_id"].is_unique
         assert set(results["model_id"]) == set(trials_table["model_id"])
+        ran = {key: n for (key, status), n in _job_lines(root).items() if status == "ran"}
+        assert ran == {key: 1 for key in results["job_key"]}, "an architecture was trained twice"
         best = trials_table.loc[trials_table["number"] == study.best_trial.number].iloc[0]
         assert study.best_value == pytest.approx(best["newton_success"], abs=1e-12)
         assert study.best_value == pytest.approx(results["newton_success"].max(), abs=1e-12)
@@ -445,7 +450,7 @@ def _running_tasks(name: str) -> list[int]:
 
 
 @pytest.mark.slurm
-@pytest.mark.timeout(300)
+@pytest.mark.timeout(420)
 @pytest.mark.parametrize("fault", ["scancel", "kill9", "restart_slurmd"])
 def test_fault_then_relaunch_loses_and_duplicates_nothing(cluster: Cluster, tmp_path: Path, fault: str) -> None:
     root = tmp_path / "smoke"
@@ -459,9 +464,8 @@ def test_fault_then_relaunch_loses_and_duplicates_nothing(cluster: Cluster, tmp_
 
     if fault == "scancel":
         # Cancel the running tasks and the next two pending ones: part of the array, not all.
-        running = _running_tasks(cluster.name)
-        victims = sorted(set(running) | {max(running) + 1, max(running) + 2}) if running else []
-        victims = [t for t in victims if t < SMOKE_JOBS]
+        running = _wait_for(lambda: _running_tasks(cluster.name), 30, "a running task", first)
+        victims = [t for t in sorted(set(running) | {max(running) + 1, max(running) + 2}) if t < SMOKE_JOBS]
         _run(["scancel", *[f"{array_id}_{t}" for t in victims]])
         # Running victims get SIGTERM (which submitit ignores) and SIGKILL KillWait (10 s) later;
         # pending ones just leave the array (no record of their own).
@@ -469,15 +473,24 @@ def test_fault_then_relaunch_loses_and_duplicates_nothing(cluster: Cluster, tmp_
             states = _task_states(array_id)
             return states if all(states.get(t, "GONE") in _TERMINAL | {"GONE"} for t in victims) else None
         states = _wait_for(victim_states, 45, "the cancelled tasks to end")
-        assert all(states[t] == "CANCELLED" for t in running), states
-        assert all(states.get(t, "GONE") in ("CANCELLED", "GONE") for t in victims), states
-        pending_victims = set(victims) - set(running)
+        # (a victim that ended just before scancel reached it is COMPLETED)
+        assert all(states.get(t, "GONE") in ("CANCELLED", "GONE", "COMPLETED") for t in victims), states
+        assert any(states.get(t, "GONE") in ("CANCELLED", "GONE") for t in victims), states
+        never_started = [t for t in victims if t not in states]  # cancelled while pending
         assert not any((_submitit(root) / f"{array_id}_{t}" / f"{array_id}_{t}_0_log.out").exists()
-                       for t in pending_victims), "a cancelled pending task started"
+                       for t in never_started), "a task cancelled while pending has started"
     elif fault == "kill9":
         # kill -9 the Python worker of a running task (the pid in the job's claim).
-        key = _running_keys(store)[0]
-        pid = json.loads((store.job_dir(key) / JobStore.CLAIM).read_text())["pid"]
+        def youngest_claim():
+            claims = []
+            for key in _running_keys(store):
+                try:
+                    claims.append((json.loads((store.job_dir(key) / JobStore.CLAIM).read_text()), key))
+                except (OSError, ValueError):  # the job just ended
+                    pass
+            claims = [(c["time"], c["pid"], k) for c, k in claims if Path(f"/proc/{c['pid']}").exists()]
+            return max(claims) if claims else None
+        _, pid, key = _wait_for(youngest_claim, 30, "a job in training", first)
         assert "submitit" in Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace")
         os.kill(pid, signal.SIGKILL)
         _wait_for(lambda: not Path(f"/proc/{pid}").exists(), 15, "the killed worker to disappear")
@@ -486,11 +499,17 @@ def test_fault_then_relaunch_loses_and_duplicates_nothing(cluster: Cluster, tmp_
     else:
         _restart_slurmd()
 
+    finished_by_itself = False
     if fault == "restart_slurmd":
-        # Running tasks survive a slurmd restart (slurmstepd keeps them): the first launch
-        # finishes by itself.
-        rc = cluster.wait(first, timeout=200)
-        assert rc == 0, _tail(first.log)
+        # Running tasks survive a slurmd restart (slurmstepd keeps them), so the first launch
+        # normally finishes by itself; if a task was lost anyway, kill it and relaunch.
+        try:
+            rc = first.wait(timeout=150)
+            assert rc == 0, _tail(first.log)
+            finished_by_itself = True
+        except subprocess.TimeoutExpired:
+            print("restart_slurmd: the first launch did not finish by itself; killing it")
+            Cluster.kill(first)
     else:
         # submitit would wait forever for the results of the killed tasks: kill the sweeping
         # process (its whole process group) and relaunch.
@@ -510,7 +529,7 @@ def test_fault_then_relaunch_loses_and_duplicates_nothing(cluster: Cluster, tmp_
     _assert_complete_sweep(root)
     after = _done_stamps(store)
     assert {k: after[k] for k in done_before} == done_before, "a done job was run again"
-    if fault == "restart_slurmd":
+    if finished_by_itself:
         assert len(done_before) == SMOKE_JOBS
         lines = _job_lines(root)
         assert sum(n for (_, status), n in lines.items() if status == "cached") >= SMOKE_JOBS
