@@ -25,7 +25,7 @@ from .config import SweepConfig, register
 from .data import Dataset, generate
 from .jobs import JobStore, atomic_write_bytes, atomic_write_json, job_key
 from .mcaplog import McapLog
-from .score import score_prediction
+from .score import score_mass_limit, score_prediction
 from .space import Architecture
 
 __all__ = ["architectures", "job_identity", "run_job", "task", "bundle_count"]
@@ -83,8 +83,11 @@ def _train_and_score(job_dir: Path, key: str, cfg: SweepConfig, archs: tuple[Arc
     tcfg = TrainConfig(epochs=cfg.model.epochs, batch_size=cfg.model.batch_size, lr=cfg.model.lr,
                        device=cfg.model.device)
     vf = verify_set.frame
-    Xv = vf[input_names(robot, problem)].to_numpy(dtype=float)
-    Uv = vf[unknown_names(robot, problem)].to_numpy(dtype=float)
+    if problem == "mass_limit":  # X = [d, x_min], Y = [M_l]: scored by score_mass_limit
+        Xv, Uv = verify_set.arrays()[:2]
+    else:
+        Xv = vf[input_names(robot, problem)].to_numpy(dtype=float)
+        Uv = vf[unknown_names(robot, problem)].to_numpy(dtype=float)
     rows: list[dict[str, Any]] = []
     converged, iterations, names = [], [], []
     with McapLog(job_dir / "train.mcap") as log:
@@ -109,8 +112,11 @@ def _train_and_score(job_dir: Path, key: str, cfg: SweepConfig, archs: tuple[Arc
                 t0 = time.perf_counter()
                 pred = model.predict(Xv)
                 predict_s = time.perf_counter() - t0
-                metrics, _, outcomes = score_prediction(robot, problem, formulation, Xv, Uv, pred, predict_s,
-                                                        cfg.newton.options())
+                if problem == "mass_limit":
+                    metrics, outcomes = score_mass_limit(robot, vf, pred, predict_s, cfg.newton.options())
+                else:
+                    metrics, _, outcomes = score_prediction(robot, problem, formulation, Xv, Uv, pred, predict_s,
+                                                            cfg.newton.options())
                 log.write("/score/model", {"model_id": arch.name, "dataset_id": verify_set.id,
                                            "metrics": _nest(metrics), "newton_success": metrics["newton_success"],
                                            "mean_iter": metrics["mean_iter"], "max_iter": metrics["max_iter"],

@@ -5,6 +5,11 @@ variable (and on the completed full unknown vector), the share of samples where 
 its completed prediction converges, mean / max iterations when it does, and the prediction
 time. The per-sample outcome (converged, iterations) of every candidate guess is kept as a
 matrix for the synthesizer (:mod:`sweep.synth`).
+
+Mass-limit models (problem ``mass_limit``, X = [d, x_min], Y = [M_l]) are scored by
+:func:`score_mass_limit`: the same error metrics on M_l, then Newton on S_M
+(:class:`~solvers.systems.MassLimitSystem`) at the pose where M_l is attained, started from
+the NN's M (the other unknowns: S_r at that pose and mass).
 """
 
 from __future__ import annotations
@@ -14,12 +19,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from solvers.linalg import solve_small
 from solvers.newton import NewtonOptions, newton
 from solvers.problem import make_system, unknown_names
-from solvers.robot import Robot
-from solvers.systems import Formulation
+from solvers.robot import G, Robot
+from solvers.systems import Formulation, IKSystem, MassLimitSystem
 
-__all__ = ["Outcomes", "error_metrics", "newton_outcomes", "score_prediction"]
+__all__ = ["Outcomes", "error_metrics", "newton_outcomes", "score_prediction", "MassLimitRows",
+           "mass_limit_rigid_guess", "score_mass_limit"]
 
 #: relative floor of the percentage errors: |truth| below FLOOR * mean |truth| counts as FLOOR * mean
 APE_FLOOR = 1e-3
@@ -89,3 +96,61 @@ def score_prediction(robot: Robot, problem: str, formulation: str, X: np.ndarray
     row.update(outcomes.summary())
     row["predict_us"] = predict_s * 1e6 / max(len(X), 1)
     return row, guess, outcomes
+
+
+class MassLimitRows(MassLimitSystem):
+    """S_M of the 2-1 robot at one pose per row, each row with its own winch distance ``d``
+    (K,): A1 = (0, 0), A2 = (d, 0). ``robot`` gives the cable (its own d is not used).
+
+    Rows are independent, so one batched Newton solves a whole verification set.
+    """
+
+    def __init__(self, robot: Robot, d, pose, sagging):
+        super().__init__(robot, pose, sagging)
+        self.d = np.asarray(d, dtype=float).reshape(-1)
+        x, z = self.pose[:, 0], self.pose[:, 1]
+        h = np.stack([x, self.d - x], axis=1)
+        n = np.stack([np.ones_like(x), -np.ones_like(x)], axis=1)[..., None]  # A_i -> B, horizontal
+        self._geometry = (h, n, np.stack([z, z], axis=1))
+
+    def take(self, idx) -> "MassLimitRows":
+        return MassLimitRows(self.robot, self.d[idx], self.pose[idx], self.sagging[idx])
+
+    def _ik(self, M) -> IKSystem:
+        return IKSystem(self.robot, self.pose, np.asarray(M, dtype=float), _geometry=self._geometry)
+
+
+def mass_limit_rigid_guess(d: np.ndarray, pose: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """S_M guesses (K, 7): S_r of the 2-1 IK at ``pose`` (K, 2) for the mass ``M`` (K,), then M."""
+    x, z = pose[:, 0], pose[:, 1]
+    h = np.stack([x, d - x], axis=1)
+    v = np.stack([z, z], axis=1)
+    rho = np.hypot(h, v)
+    legs = np.stack([np.stack([x, x - d], axis=1) / rho, v / rho], axis=1)  # (K, 2 axes, 2 legs): (B - A_i)/rho_i
+    with np.errstate(all="ignore"):
+        t = solve_small(legs, np.stack([np.zeros_like(x), -M * G], axis=1))
+    return np.column_stack([rho, t * h / rho, t * v / rho, M])
+
+
+def score_mass_limit(robot: Robot, frame, pred: np.ndarray, predict_s: float,
+                     options: NewtonOptions) -> tuple[dict, Outcomes]:
+    """Metrics of a mass-limit model's predictions ``pred`` (S, 1) on the verification rows
+    ``frame`` (columns ``d, x_min, M_l, x, z``): error metrics on M_l (``mape_M_l`` etc., in %),
+    Newton on S_M at (x, z) from the NN's M (``newton_success``, ``mean_iter``, ``max_iter``),
+    ``newton_exact`` (share converged to M_l within 1e-6 relative) and ``predict_us``."""
+    truth = frame[["M_l"]].to_numpy(dtype=float)
+    row = error_metrics(pred, truth, ["M_l"])
+    d = frame["d"].to_numpy(dtype=float)
+    pose = frame[["x", "z"]].to_numpy(dtype=float)
+    M = pred[:, 0]
+    system = MassLimitRows(robot, d, pose, np.where(pose[:, 0] <= 0.5 * d, 1, 0))
+    t0 = time.perf_counter()
+    res = newton(system, mass_limit_rigid_guess(d, pose, M), options)
+    dt = (time.perf_counter() - t0) * 1e6 / max(len(d), 1)
+    outcomes = Outcomes(converged=res.converged, iterations=res.iterations, time_us=np.full(len(d), dt))
+    row.update(outcomes.summary())
+    exact = res.converged & (np.abs(res.x[:, 6] - truth[:, 0]) <= 1e-6 * truth[:, 0])
+    row["newton_exact"] = float(exact.mean())
+    row["newton_us"] = dt
+    row["predict_us"] = predict_s * 1e6 / max(len(d), 1)
+    return row, outcomes
