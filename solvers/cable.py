@@ -24,6 +24,8 @@ arrays, so the certificate evaluates exactly these formulas with outward roundin
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = [
@@ -39,6 +41,8 @@ __all__ = [
 
 def _where(cond, a, b):
     """``np.where`` that also selects between intervals (which own a ``where`` method)."""
+    if type(cond) is bool:  # Python floats (the scalar path of the Newton solver)
+        return a if cond else b
     if hasattr(a, "where"):
         return a.where(cond, b)
     return np.where(cond, a, b)
@@ -48,17 +52,39 @@ def _mid(x):
     return x.mid() if hasattr(x, "mid") else x
 
 
+# Python floats take math.sqrt (correctly rounded like np.sqrt, and stays a Python float);
+# arcsinh stays numpy's (math.asinh rounds differently), converted back to a Python float.
+# Every other type (arrays, intervals, balls) goes through the numpy ufuncs.
+def _sqrt(x):
+    return math.sqrt(x) if type(x) is float else np.sqrt(x)
+
+
+def _arcsinh(x):
+    return float(np.arcsinh(x)) if type(x) is float else np.arcsinh(x)
+
+
+def _sign(x):
+    if type(x) is float:  # np.sign's values: +-1, 0.0 for +-0, NaN for NaN
+        return 1.0 if x > 0.0 else -1.0 if x < 0.0 else 0.0 if x == 0.0 else x
+    return np.sign(x)
+
+
 def _core(L0, Fx, Fz, w):
-    """Shared sub-expressions: c, T_A, T_B, s = T_A T_B - Fz c (stable), Fx^2."""
-    c = Fz - w * L0
+    """Shared sub-expressions: w L0, c, T_A, T_B, T_A T_B, s = T_A T_B - Fz c (stable), Fx^2."""
+    wl = w * L0
+    c = Fz - wl
     fx2 = Fx * Fx
-    tb = np.sqrt(fx2 + Fz * Fz)
-    ta = np.sqrt(fx2 + c * c)
-    same_sign = _mid(Fz * c) > 0
+    fz2 = Fz * Fz
+    ta2 = fx2 + c * c
+    tb = _sqrt(fx2 + fz2)
+    ta = _sqrt(ta2)
+    fzc = Fz * c
+    tatb = ta * tb
+    same_sign = _mid(fzc) > 0
     # For Fz c > 0, T_A T_B - Fz c cancels; (T_A T_B)^2 - (Fz c)^2 = Fx^2 (Fx^2 + c^2 + Fz^2).
-    s_stable = fx2 * (fx2 + c * c + Fz * Fz) / (ta * tb + Fz * c)
-    s = _where(same_sign, s_stable, ta * tb - Fz * c)
-    return c, fx2, ta, tb, s
+    s_stable = fx2 * (ta2 + fz2) / (tatb + fzc)
+    s = _where(same_sign, s_stable, tatb - fzc)
+    return wl, c, fx2, ta, tb, tatb, s
 
 
 def residual(L0, Fx, Fz, h, v, w, EA):
@@ -81,12 +107,13 @@ def residual_and_jacobian(L0, Fx, Fz, h, v, w, EA):
 
 
 def _evaluate(L0, Fx, Fz, h, v, w, EA, jacobian: bool, residual: bool = True):
-    c, fx2, ta, tb, s = _core(L0, Fx, Fz, w)
-    wl = w * L0
-    sgn = np.sign(_mid(Fx))
+    """The model's formulas, for numpy arrays (broadcast together), intervals, balls and
+    Python floats (which may raise ZeroDivisionError where arrays give inf/NaN)."""
+    wl, c, fx2, ta, tb, tatb, s = _core(L0, Fx, Fz, w)
+    sgn = _sign(_mid(Fx))
     sum_t = ta + tb
     fs = fx2 + s
-    d_asinh = sgn * np.arcsinh(wl * fs / (fx2 * sum_t))  # asinh(Fz/Fx) - asinh(c/Fx)
+    d_asinh = sgn * _arcsinh(wl * fs / (fx2 * sum_t))  # asinh(Fz/Fx) - asinh(c/Fx)
     inv_ea = 1.0 / EA
     r_h = r_v = None
     if residual:
@@ -95,7 +122,6 @@ def _evaluate(L0, Fx, Fz, h, v, w, EA, jacobian: bool, residual: bool = True):
     if not jacobian:
         return (r_h, r_v), None
     absfx = Fx * sgn
-    tatb = ta * tb
     q = L0 * fs / (sum_t * tatb)  # (Fz/T_B - c/T_A)/w, without cancellation
     cross = L0 * (wl - 2.0 * Fz) / (tatb * sum_t)  # (1/T_B - 1/T_A)/w
     l_ea = L0 * inv_ea

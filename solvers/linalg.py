@@ -4,7 +4,34 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["solve_small"]
+__all__ = ["solve_small", "cramer2", "cramer3"]
+
+
+def cramer2(a, bb, c, d, b0, b1):
+    """Solution of [[a, bb], [c, d]] x = (b0, b1) by Cramer's rule, elementwise: arrays of
+    any (common) shape, or Python floats (which raise ZeroDivisionError on a zero
+    determinant where arrays give inf/NaN)."""
+    det = a * d - bb * c
+    return (d * b0 - bb * b1) / det, (a * b1 - c * b0) / det
+
+
+def cramer3(a, bb, c, d, e, f, g, h, i, b0, b1, b2):
+    """Solution of [[a, bb, c], [d, e, f], [g, h, i]] x = (b0, b1, b2) by the adjugate
+    (x = adj(A) b / det, adj(A) the transposed cofactor matrix), elementwise like
+    :func:`cramer2`."""
+    co_a, co_b, co_c = e * i - f * h, f * g - d * i, d * h - e * g
+    det = a * co_a + bb * co_b + c * co_c
+    x0 = co_a * b0 + (c * h - bb * i) * b1 + (bb * f - c * e) * b2
+    x1 = co_b * b0 + (a * i - c * g) * b1 + (c * d - a * f) * b2
+    x2 = co_c * b0 + (bb * g - a * h) * b1 + (a * e - bb * d) * b2
+    return x0 / det, x1 / det, x2 / det
+
+
+#: m = 2, 3 systems of more rows are solved in chunks of this many (temporaries in cache)
+CHUNK = 4096
+#: up to this many rows, m = 2, 3 systems are solved on Python floats (a numpy call costs
+#: as much as ~20 float operations); the result is bit for bit the vectorized one
+SCALAR_ROWS = 2
 
 
 def solve_small(A: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -14,23 +41,27 @@ def solve_small(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     larger m use LAPACK, one row at a time only where the batched call meets a singular row.
     """
     m = A.shape[-1]
+    if m in (2, 3) and len(A) <= SCALAR_ROWS and A.dtype == b.dtype == np.float64:
+        try:
+            rows = [cramer2(*a[0], *a[1], *bk) if m == 2 else cramer3(*a[0], *a[1], *a[2], *bk)
+                    for a, bk in zip(A.tolist(), b.tolist())]
+            return np.array(rows, dtype=float).reshape(b.shape)
+        except ArithmeticError:  # a zero determinant: the array path gives its inf/NaN
+            pass
+    if m in (2, 3) and len(A) > 2 * CHUNK:  # elementwise: chunks of rows give the same bits
+        out = np.empty(np.broadcast_shapes(A.shape[:-1], b.shape))
+        for i in range(0, len(A), CHUNK):
+            out[i:i + CHUNK] = solve_small(A[i:i + CHUNK], b[i:i + CHUNK])
+        return out
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         if m == 1:
             return b / A[:, 0, :]
         if m == 2:
-            a, bb, c, d = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
-            det = a * d - bb * c
-            return np.stack([(d * b[:, 0] - bb * b[:, 1]) / det, (a * b[:, 1] - c * b[:, 0]) / det], axis=1)
+            x = cramer2(A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1], b[:, 0], b[:, 1])
+            return np.stack(x, axis=1)
         if m == 3:
-            (a, bb, c), (d, e, f), (g, h, i) = (tuple(A[:, r, k] for k in range(3)) for r in range(3))
-            co_a, co_b, co_c = e * i - f * h, f * g - d * i, d * h - e * g
-            det = a * co_a + bb * co_b + c * co_c
-            b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
-            # x = adj(A) b / det, adj(A) = transposed cofactor matrix
-            x0 = co_a * b0 + (c * h - bb * i) * b1 + (bb * f - c * e) * b2
-            x1 = co_b * b0 + (a * i - c * g) * b1 + (c * d - a * f) * b2
-            x2 = co_c * b0 + (bb * g - a * h) * b1 + (a * e - bb * d) * b2
-            return np.stack([x0, x1, x2], axis=1) / det[:, None]
+            x = cramer3(*(A[:, r, k] for r in range(3) for k in range(3)), b[:, 0], b[:, 1], b[:, 2])
+            return np.stack(x, axis=1)
     try:
         return np.linalg.solve(A, b[..., None])[..., 0]
     except np.linalg.LinAlgError:

@@ -7,6 +7,7 @@ with :meth:`System.take`), so the cost follows the number of unconverged rows.
 from __future__ import annotations
 
 import enum
+import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -37,6 +38,10 @@ _MESSAGES = {
     NewtonStatus.NONFINITE: "non-finite residual or step",
     NewtonStatus.INADMISSIBLE: "converged to a non-physical root (L0 <= 0 or Fx <= 0)",
 }
+
+
+# plain ints for array comparisons and writes (numpy is slow with IntEnum scalars)
+_CONVERGED, _MAX_ITER, _NONFINITE, _INADMISSIBLE = (int(s) for s in NewtonStatus)
 
 
 @dataclass(frozen=True)
@@ -72,16 +77,23 @@ class NewtonResult:
 
     @property
     def converged(self) -> np.ndarray:
-        return self.status == NewtonStatus.CONVERGED
+        return self.status == _CONVERGED
 
     @property
     def success(self) -> np.ndarray:
         return self.converged
 
 
-#: rows per chunk: small enough for the temporaries of a step to stay in cache (~5x faster
-#: than whole-batch arrays at K = 1e5, measured in benchmarks/solve_rate.py)
-CHUNK = 2048
+#: rows per chunk: small enough for the temporaries of a step to stay in cache
+CHUNK = 8192
+#: batches up to this size are solved problem by problem on Python floats (kernel systems)
+SCALAR_MAX = 2
+#: threads only for chunks of at least this many rows: numpy releases the GIL in each call,
+#: and handing it back and forth costs microseconds, more than smaller calls gain
+THREAD_ROWS = 10_000
+#: a chunk hands its rows still running to one merged batch once fewer than 1/DEFER of
+#: them are left (a step costs ~200 numpy calls, whatever the number of rows)
+DEFER = 16
 _POOL: ThreadPoolExecutor | None = None
 
 
@@ -102,14 +114,177 @@ def newton(system: System, x0: np.ndarray, options: NewtonOptions = NewtonOption
 
     A problem converges when its scaled residual is below ``tol`` after a step below
     ``eps``; it fails when ``max_iter`` steps do not get there, when an iterate is
-    non-finite, or (``admissible``) when the root is non-physical. Each iteration works on
-    the rows still running, in chunks of ``chunk`` rows (on a thread pool when ``threads``).
+    non-finite, or (``admissible``) when the root is non-physical. Problems are independent:
+    each runs exactly the same floating-point operations whatever the batch, its chunking
+    and threading. Systems with a :meth:`~solvers.systems.System.newton_kernel` run their
+    chunks of ``chunk`` rows through all the iterations (on a thread pool when ``threads``)
+    and single problems on Python floats; other systems iterate over the rows still running.
     """
     x = np.array(x0, dtype=float, copy=True)
     K = len(x)
-    status = np.full(K, NewtonStatus.MAX_ITER, dtype=np.int8)
+    status = np.full(K, _MAX_ITER, dtype=np.int8)
     iterations = np.zeros(K, dtype=np.int32)
     residual = np.full(K, np.inf)
+    out = (x, status, iterations, residual)
+    kernel = system.newton_kernel()
+    if kernel is None:
+        _newton_generic(system, out, options, chunk, threads)
+    elif K <= SCALAR_MAX:
+        with np.errstate(all="ignore"):
+            for j in range(K):
+                _newton_one(kernel, j, out, options)
+    else:
+        _newton_batched(kernel, out, options, chunk, threads)
+    if options.admissible:
+        conv = status == _CONVERGED
+        if conv.any():
+            ok = system.admissible(x)
+            status[conv & ~ok] = _INADMISSIBLE
+    return NewtonResult(x=x, status=status, iterations=iterations, residual=residual)
+
+
+def _newton_one(kernel, j: int, out, options: NewtonOptions, u: list | None = None, it0: int = 0,
+                last: float = math.inf) -> None:
+    """Newton on problem ``j`` alone, on Python floats, from x[j] (or from the iterate ``u``
+    after ``it0`` steps, the last of size ``last``); a division by zero (where arrays give
+    inf/NaN) sends it through the batch path instead, which computes the same."""
+    x, status, iterations, residual = out
+    tol, eps, max_iter = options.tol, options.eps, options.max_iter
+    isfinite = math.isfinite
+    start, last0 = u, last
+    try:
+        data = kernel.data1(j)
+        if u is None:
+            u = x[j].tolist()
+        for it in range(it0, max_iter + 1):
+            final = it == max_iter
+            # after a step below eps, the residual alone (the same rn) usually ends it
+            rn, du, dstep = kernel.step1(u, data, not (final or last < eps))
+            if not (isfinite(rn) and all(map(isfinite, u))):
+                code = _NONFINITE
+                break
+            if rn < tol and last < eps:
+                code = _CONVERGED
+                break
+            if final:
+                code = _MAX_ITER
+                break
+            if du is None:
+                rn, du, dstep = kernel.step1(u, data)
+            last = dstep
+            u = [a + b for a, b in zip(u, du)]
+    except ArithmeticError:
+        rows = slice(j, j + 1)
+        U = x[rows].T.copy() if start is None else np.array(start, dtype=float)[:, None]
+        _newton_rows(kernel, U, kernel.pack(rows), np.arange(j, j + 1), np.full(1, it0, dtype=np.int32),
+                     np.full(1, last0), out, options, False, tail=False)
+        return
+    x[j] = u
+    status[j], iterations[j], residual[j] = code, it, rn
+
+
+def _newton_batched(kernel, out, options: NewtonOptions, chunk: int, threads: bool) -> None:
+    """Chunks of rows, each iterated to the end (or until few of its rows are left, which
+    then run as one merged batch)."""
+    x = out[0]
+    K = len(x)
+    workers = _pool()._max_workers if threads else 1
+    if workers > 1 and K >= 2 * THREAD_ROWS:
+        chunk = max(chunk, THREAD_ROWS)
+    else:
+        threads, workers = False, 1
+    parts = -(-K // max(1, chunk))
+    if workers > 1 and parts > 1:
+        parts = -(-parts // workers) * workers  # balanced over the workers
+    size = -(-K // parts)
+    slices = [slice(i, min(i + size, K)) for i in range(0, K, size)]
+    defer = len(slices) > 1
+
+    def start(rows: slice):
+        with np.errstate(all="ignore"):  # in every thread: errstate is thread-local
+            k = rows.stop - rows.start
+            return _newton_rows(kernel, x[rows].T.copy(), kernel.pack(rows), np.arange(rows.start, rows.stop),
+                                np.zeros(k, dtype=np.int32), np.full(k, np.inf), out, options, defer)
+
+    left = _map(start, slices, threads)
+    left = [state for state in left if state is not None]
+    if not left:
+        return
+    U, D = (np.concatenate([state[i] for state in left], axis=1) for i in (0, 1))
+    idx, its, last = (np.concatenate([state[i] for state in left]) for i in (2, 3, 4))
+    n = -(-len(idx) // size)
+    if workers > 1 and n > 1:
+        n = -(-n // workers) * workers
+    step = -(-len(idx) // n)
+
+    def finish(i: int):
+        with np.errstate(all="ignore"):
+            p = slice(i, i + step)
+            _newton_rows(kernel, U[:, p].copy(), D[:, p].copy(), idx[p], its[p].copy(), last[p].copy(),
+                         out, options, False)
+
+    _map(finish, range(0, len(idx), step), threads)
+
+
+def _map(fn, items, threads: bool) -> list:
+    items = list(items)
+    if threads and len(items) > 1:
+        return list(_pool().map(fn, items))
+    return [fn(item) for item in items]
+
+
+def _newton_rows(kernel, U, D, idx, its, last, out, options: NewtonOptions, defer: bool, tail: bool = True):
+    """Iterate the rows ``idx`` (unknowns U (n, k) and data D (C, k) in the kernel's
+    layout, iteration numbers ``its``, last step sizes ``last``) until each stops, writing
+    their results into ``out``; with ``defer``, return the state of the rows still running
+    once fewer than 1/DEFER of them are left. With ``tail``, the last SCALAR_MAX rows
+    finish on Python floats (a step on arrays costs ~100 us whatever the number of rows)."""
+    x, status, iterations, residual = out
+    tol, eps, max_iter = options.tol, options.eps, options.max_iter
+    k0 = len(idx)
+    while True:
+        final = its == max_iter
+        n_final = np.count_nonzero(final)
+        rn, du, dstep = kernel.step(U, D, jacobian=n_final < len(idx))
+        finite = np.isfinite(rn)
+        finite &= np.isfinite(U).all(axis=0)
+        done = rn < tol
+        done &= last < eps
+        done &= finite
+        keep = finite & ~done
+        if n_final:
+            keep &= ~final
+        n_keep = np.count_nonzero(keep)
+        if n_keep < len(idx):
+            stop = ~keep
+            rows = idx[stop]
+            status[idx[done]] = _CONVERGED
+            status[idx[~finite]] = _NONFINITE
+            residual[rows] = rn[stop]
+            iterations[rows] = its[stop]
+            x[rows] = U[:, stop].T
+            if not n_keep:
+                return None
+            U += du  # the stopped rows' new values are dropped with them
+            U, D = np.compress(keep, U, axis=1), np.compress(keep, D, axis=1)
+            idx, dstep, its = idx[keep], dstep[keep], its[keep]
+        else:
+            U += du
+        its += 1
+        last = dstep
+        if defer and n_keep * DEFER < k0:
+            return U, D, idx, its, last
+        if tail and n_keep <= SCALAR_MAX:
+            for r, j in enumerate(idx.tolist()):
+                _newton_one(kernel, j, out, options, U[:, r].tolist(), int(its[r]), float(last[r]))
+            return None
+
+
+def _newton_generic(system: System, out, options: NewtonOptions, chunk: int, threads: bool) -> None:
+    """Newton through :meth:`System.newton_step`: each iteration on the rows still running,
+    in chunks (each a sub-batch taken with :meth:`System.take`)."""
+    x, status, iterations, residual = out
+    K = len(x)
     last_step = np.full(K, np.inf)
 
     def iterate(rows: np.ndarray, final: bool) -> np.ndarray:
@@ -149,9 +324,3 @@ def newton(system: System, x0: np.ndarray, options: NewtonOptions = NewtonOption
             else:
                 keeps = [iterate(rows, final) for rows in parts]
             active = np.concatenate([_indices(rows, K)[k] for rows, k in zip(parts, keeps)])
-    if options.admissible:
-        conv = status == NewtonStatus.CONVERGED
-        if conv.any():
-            ok = system.admissible(x)
-            status[conv & ~ok] = NewtonStatus.INADMISSIBLE
-    return NewtonResult(x=x, status=status, iterations=iterations, residual=residual)

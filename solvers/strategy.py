@@ -218,7 +218,10 @@ class Strategy:
         robot = self.make_robot() if robot is None else robot
         X = np.asarray(X, dtype=float)
         K = len(X)
-        n = len(unknown_names(robot, self.problem))
+        t0 = time.perf_counter()
+        valid, msg = validate(robot, self.problem, X)
+        N = robot.n_cables
+        n = 2 * N + (N if self.problem == "ik" else robot.pose_dim)  # len(unknown_names(...))
         x = np.full((K, n), np.nan)
         status = np.full(K, "failed", dtype=object)
         message = np.full(K, "", dtype=object)
@@ -227,42 +230,60 @@ class Strategy:
         iters = np.zeros(K, dtype=np.int32)
         residual = np.full(K, np.nan)
         time_us = np.zeros(K)
+        solved = np.zeros(K, dtype=bool)
 
         def charge(rows, t0):
             if len(rows):
                 time_us[rows] += (time.perf_counter() - t0) * 1e6 / len(rows)
 
-        t0 = time.perf_counter()
-        valid, msg = validate(robot, self.problem, X)
-        status[~valid], message[~valid] = "invalid", msg[~valid]
-        charge(np.arange(K), t0)
-        todo = np.flatnonzero(valid)
+        def rows(sys, idx, n):  # the sub-batch idx of sys (of n problems); sys itself if all
+            return sys if len(idx) == n else sys.take(idx)
+
+        if valid.all():
+            todo = np.arange(K)
+        else:
+            invalid = ~valid
+            status[invalid], message[invalid] = "invalid", msg[invalid]
+            todo = np.flatnonzero(valid)
+        time_us += (time.perf_counter() - t0) * 1e6 / max(K, 1)
         system = make_system(robot, self.problem, X)
         for spec in self.order:
             if not len(todo):
                 break
             t0 = time.perf_counter()
-            g = self.guess(spec, robot, X[todo])
-            res = newton(system.take(todo), g, self.newton)
+            every = len(todo) == K  # todo is arange(K)
+            g = self.guess(spec, robot, X if every else X[todo])
+            res = newton(system if every else system.take(todo), g, self.newton)
+            ok = res.converged
+            if every and ok.all():  # the common case, without fancy indexing
+                calls += 1
+                iters += res.iterations
+                x[:], guess[:], residual[:], status[:], solved[:] = res.x, spec.name, res.residual, "ok", True
+                time_us += (time.perf_counter() - t0) * 1e6 / K
+                todo = todo[:0]
+                break
             calls[todo] += 1
             iters[todo] += res.iterations
-            ok = res.converged
-            x[todo[ok]], guess[todo[ok]], residual[todo[ok]] = res.x[ok], spec.name, res.residual[ok]
-            status[todo[ok]] = "ok"
-            message[todo[~ok]] = [NewtonStatus(s).message for s in res.status[~ok]]
+            done = todo[ok]
+            x[done], guess[done], residual[done] = res.x[ok], spec.name, res.residual[ok]
+            status[done] = "ok"
+            solved[done] = True
+            if len(done) < len(todo):
+                message[todo[~ok]] = [NewtonStatus(s).message for s in res.status[~ok]]
             charge(todo, t0)
             todo = todo[~ok]
         if fallback and len(todo):
             t0 = time.perf_counter()
-            sub = system.take(todo)
+            sub = rows(system, todo, K)
             robust = solve_ik_robust if self.problem == "ik" else solve_dk_robust
             tr = robust(sub, continuation, self.newton)
             calls[todo] += tr.steps
             iters[todo] += tr.iterations
             ok = tr.ok
             x[todo[ok]], guess[todo[ok]] = tr.x[ok], "robust"
-            residual[todo[ok]] = sub.take(ok).scaled_residual(tr.x[ok]) if ok.any() else []
+            residual[todo[ok]] = rows(sub, np.flatnonzero(ok), len(todo)).scaled_residual(tr.x[ok]) if ok.any() else []
             status[todo[ok]], message[todo[ok]] = "ok", ""
+            solved[todo[ok]] = True
             nb = tr.boundary
             status[todo[nb]] = "invalid"
             message[todo[nb]] = [f"no admissible equilibrium: the length homotopy left the workspace at t={t:.3g}"
@@ -270,12 +291,13 @@ class Strategy:
             gave_up = ~ok & ~nb
             message[todo[gave_up]] = [f"robust solver gave up at t={t:.3g}" for t in tr.t[gave_up]]
             charge(todo, t0)
-        solved = np.flatnonzero(status == "ok")
-        message[solved] = ""
+        solved = np.flatnonzero(solved)
+        if len(solved):
+            message[solved] = ""
         certified = np.zeros(K, dtype=bool)
         if certify and len(solved):
             t0 = time.perf_counter()
-            certified[solved] = krawczyk(system.take(solved), x[solved], self.newton.eps)
+            certified[solved] = krawczyk(rows(system, solved, K), x[solved], self.newton.eps)
             charge(solved, t0)
         return SolveResult(self.problem, robot, X, x, status, message, guess, calls, iters, certified,
                            residual, time_us, options=self.dump()["newton"])

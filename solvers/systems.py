@@ -19,6 +19,7 @@ the forces, Newton on the full IK system from a guess that satisfies them (any c
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass
 
@@ -26,7 +27,7 @@ import numpy as np
 
 from . import cable
 from .interval import Interval
-from .linalg import solve_small
+from .linalg import cramer2, cramer3, solve_small
 from .robot import G, Robot
 
 #: default strain cap of admissible DK roots (tension / EA)
@@ -62,7 +63,11 @@ def _mid_of(x):
 
 def _col(x, K):
     """Broadcast a scalar or (K,) parameter to a (K, 1) column."""
-    return np.broadcast_to(np.asarray(x, dtype=float).reshape(-1, 1), (K, 1))
+    x = np.asarray(x, dtype=float)
+    if x.ndim == 0:
+        return np.full((K, 1), x)
+    x = x.reshape(-1, 1)
+    return x if len(x) == K else np.broadcast_to(x, (K, 1))
 
 
 class System:
@@ -98,6 +103,11 @@ class System:
         """Newton step ``du`` solving ``J du = -F`` and the residual ``F(u)``."""
         r = self.residual(u)
         return solve_small(self.jacobian(u), -r), r
+
+    def newton_kernel(self) -> "IKKernel | None":
+        """A fused evaluation of Newton steps and of the convergence measures for
+        :func:`solvers.newton.newton` (None: it uses :meth:`newton_step` and the scales)."""
+        return None
 
     def residual_scale(self, u: np.ndarray) -> np.ndarray:
         """Per-equation scale (K, n): the chord |A_i B| for catenary rows, forces for the rest."""
@@ -210,12 +220,7 @@ class IKSystem(_CableSystem):
         L0, Fx, Fz = self.split(u)
         (r_h, r_v), ((a, b, c), (d, e, f)) = cable.residual_and_jacobian(
             L0, Fx, Fz, self.h, self.v, self.w, self.EA)
-        # per cable: [b c; e f] (dFx, dFz) = -(r_h, r_v) - (a, d) dL0
-        det = b * f - c * e
-        alpha = (-r_h * f + r_v * c) / det  # dFx = alpha + beta dL0
-        beta = (-a * f + d * c) / det
-        gamma = (-r_v * b + r_h * e) / det  # dFz = gamma + eta dL0
-        eta = (-d * b + a * e) / det
+        alpha, beta, gamma, eta = _eliminate(r_h, r_v, a, b, c, d, e, f)
         eq_h = np.einsum("kn,knj->kj", Fx, self.n)
         eq_v = Fz.sum(axis=1) + self.M * G
         A = np.empty((len(u), ph + 1, N))
@@ -229,6 +234,9 @@ class IKSystem(_CableSystem):
         r = np.concatenate([r_h, r_v, eq_h, eq_v[:, None]], axis=1)
         return du, r
 
+    def newton_kernel(self) -> "IKKernel | None":
+        return IKKernel(self) if self.N == self.ph + 1 else None
+
     def residual_scale(self, u):
         _, Fx, Fz = self.split(u)
         return self._residual_scale(self.rho, Fx, Fz)
@@ -241,6 +249,236 @@ class IKSystem(_CableSystem):
     def admissible(self, u):
         L0, Fx, _ = self.split(u)
         return np.all(L0 > 0, axis=1) & np.all(Fx > 0, axis=1)
+
+
+def _eliminate(r_h, r_v, a, b, c, d, e, f):
+    """Per-cable elimination of the IK step: [b c; e f] (dFx, dFz) = -(r_h, r_v) - (a, d) dL0
+    gives dFx = alpha + beta dL0, dFz = gamma + eta dL0 (arrays, or Python floats)."""
+    det = b * f - c * e
+    alpha = (r_v * c - r_h * f) / det  # = (-r_h f + r_v c) / det, exactly (negation is exact)
+    beta = (d * c - a * f) / det
+    gamma = (r_h * e - r_v * b) / det
+    eta = (a * e - d * b) / det
+    return alpha, beta, gamma, eta
+
+
+def _nanmax(terms: list) -> float:
+    """max() of Python floats that, like np.max, returns NaN where any term is NaN."""
+    m, total = max(terms), sum(terms)
+    if total != total:  # a NaN (or inf - inf) somewhere: look
+        for t in terms:
+            if t != t:
+                return t
+    return m
+
+
+class IKKernel:
+    """The IK Newton step and the convergence measures of :func:`solvers.newton.newton`,
+    fused, for N = pose_dim cables (2-1, 3-1). The formulas and their order of evaluation
+    are those of :meth:`IKSystem.newton_step`, :meth:`IKSystem.scaled_residual` and
+    :meth:`IKSystem.variable_scale`, so every result is the same to the last bit.
+
+    Batches use a cable-major layout: the unknowns ``U`` (3N, k) (rows L0_i, Fx_i, Fz_i, the
+    transpose of u) and the data ``D`` (C, k) of :meth:`pack`, so that every per-cable
+    quantity is an (N, k) block of contiguous rows and every per-problem one a (k,) row:
+    numpy then runs long contiguous loops, and compacting a batch is one call per array.
+    Single problems use Python floats (:meth:`data1`, :meth:`step1`): the same formulas
+    (:func:`solvers.cable` is evaluated on floats), without numpy's per-call cost.
+    """
+
+    def __init__(self, system: IKSystem):
+        self.system = system
+        self.N, self.ph = system.N, system.ph
+        self.n_rows = (3 + self.ph) * self.N + 4  # h, v, n_0.., rho (N each); w, EA, M g, 1e-9 (M g + 1)
+
+    # -- batches (cable-major) -----------------------------------------------------------
+    def pack(self, rows) -> np.ndarray:
+        """The data D (C, k) of problems ``rows`` (a slice or indices)."""
+        s, N, ph = self.system, self.N, self.ph
+        M = s.M[rows]
+        D = np.empty((self.n_rows, len(M)))
+        D[:N] = s.h[rows].T
+        D[N:2 * N] = s.v[rows].T
+        for j in range(ph):
+            D[(2 + j) * N:(3 + j) * N] = s.n[rows, :, j].T
+        D[(2 + ph) * N:(3 + ph) * N] = s.rho[rows].T
+        D[-4] = s.w[rows, 0]
+        D[-3] = s.EA[rows, 0]
+        MG = M * G
+        D[-2] = MG
+        D[-1] = 1e-9 * (MG + 1.0)
+        return D
+
+    def step(self, U: np.ndarray, D: np.ndarray, jacobian: bool = True):
+        """``(rn, du, dstep)`` at U (3N, k): the scaled residual (k,), the Newton step (3N, k)
+        and its size max |du| / variable scale (k,); without ``jacobian``, ``(rn, None, None)``."""
+        N, ph = self.N, self.ph
+        k = U.shape[1]
+        L0, Fx, Fz = U[:N], U[N:2 * N], U[2 * N:]
+        h, v, rho = D[:N], D[N:2 * N], D[(2 + ph) * N:(3 + ph) * N]
+        n = [D[(2 + j) * N:(3 + j) * N] for j in range(ph)]
+        w, EA, MG, fc = D[-4], D[-3], D[-2], D[-1]
+        (r_h, r_v), jac = cable._evaluate(L0, Fx, Fz, h, v, w, EA, jacobian=jacobian)
+        # |F| / scale: rows r_h, r_v (N each, over the chords), sum_i Fx_i n_i, sum_i Fz_i + M g
+        S = np.empty((2 * N + ph + 1, k))
+        eq = S[2 * N:]
+        for j in range(ph):
+            _rowsum(Fx * n[j], out=eq[j])
+        _rowsum(Fz, out=eq[ph])
+        eq[ph] += MG
+        absf = np.abs(Fx)
+        absf += np.abs(Fz)
+        force = _rowsum(absf)
+        force += MG
+        np.abs(r_h, out=S[:N])
+        np.abs(r_v, out=S[N:2 * N])
+        S[:2 * N].reshape(2, N, k)[...] /= rho
+        # the equilibrium rows must keep their signs until the right-hand side is formed
+        if not jacobian:
+            np.abs(eq, out=eq)
+            eq /= force
+            return S.max(axis=0), None, None
+        (a, b, c), (d, e, f) = jac
+        alpha, beta, gamma, eta = _eliminate(r_h, r_v, a, b, c, d, e, f)
+        # Schur system in dL0 (pose_dim x N = N x N): rows sum_i n_ij beta_i, and eta
+        rhs = [-eq[j] - _rowsum(alpha * n[j]) for j in range(ph)] + [-eq[ph] - _rowsum(gamma)]
+        np.abs(eq, out=eq)
+        eq /= force
+        rn = S.max(axis=0)
+        du = np.empty((3 * N, k))
+        if N == 3:
+            _cramer3_rows(n[0] * beta, n[1] * beta, eta, *rhs, out=du[:N])
+        else:
+            np.stack(cramer2(n[0][0] * beta[0], n[0][1] * beta[1], eta[0], eta[1], *rhs), out=du[:N])
+        np.multiply(beta, du[:N], out=du[N:2 * N])
+        du[N:2 * N] += alpha
+        np.multiply(eta, du[:N], out=du[2 * N:])
+        du[2 * N:] += gamma
+        # step size: |du| over [|L0| + 1e-12, |Fx| + |Fz| + 1e-9 (M g + 1) (twice)]
+        T = np.abs(du)
+        scale = np.abs(L0)
+        scale += 1e-12
+        T[:N] /= scale
+        absf += fc
+        T[N:].reshape(2, N, k)[...] /= absf
+        return rn, du, T.max(axis=0)
+
+    # -- single problems (Python floats) -------------------------------------------------
+    def data1(self, j: int) -> tuple:
+        """The data of problem ``j`` as Python floats."""
+        s = self.system
+        MG = float(s.M[j]) * G
+        return (s.h[j].tolist(), s.v[j].tolist(), s.n[j].T.tolist(), s.rho[j].tolist(),
+                float(s.w[j, 0]), float(s.EA[j, 0]), MG, 1e-9 * (MG + 1.0))
+
+    def step1(self, u: list, data: tuple, jacobian: bool = True):
+        """:meth:`step` for one problem: u (3N floats) -> ``(rn, du, dstep)`` (floats; du a
+        list). Raises ArithmeticError (a division by zero) where the arrays give inf/NaN.
+        Sums run in the order of :func:`_rowsum`; plain loops keep it cheap (a numpy call
+        costs as much as ~20 float operations)."""
+        N = self.N
+        h, v, n, rho, w, EA, MG, fc = data
+        evaluate = cable._evaluate
+        terms, absf, ev = [], [], []
+        force = MG  # placeholder, the sums start below
+        for i in range(N):
+            Fx, Fz = u[N + i], u[2 * N + i]
+            e = evaluate(u[i], Fx, Fz, h[i], v[i], w, EA, jacobian)
+            ev.append(e)
+            r_h, r_v = e[0]
+            terms.append(abs(r_h) / rho[i])
+            terms.append(abs(r_v) / rho[i])
+            f = abs(Fx) + abs(Fz)
+            absf.append(f)
+            force = f if i == 0 else force + f
+        force = force + MG
+        eq = []
+        for nj in n:
+            t = u[N] * nj[0]
+            for i in range(1, N):
+                t = t + u[N + i] * nj[i]
+            eq.append(t)
+            terms.append(abs(t) / force)
+        t = u[2 * N]
+        for i in range(1, N):
+            t = t + u[2 * N + i]
+        t = t + MG
+        eq.append(t)
+        terms.append(abs(t) / force)
+        rn = _nanmax(terms)
+        if not jacobian:
+            return rn, None, None
+        alpha, beta, gamma, eta = [], [], [], []
+        for (r_h, r_v), ((a, b, c), (d, e, f)) in ev:
+            al, be, ga, et = _eliminate(r_h, r_v, a, b, c, d, e, f)
+            alpha.append(al)
+            beta.append(be)
+            gamma.append(ga)
+            eta.append(et)
+        args, rhs = [], []
+        for j, nj in enumerate(n):
+            t = alpha[0] * nj[0]
+            for i in range(N):
+                args.append(nj[i] * beta[i])
+                if i:
+                    t = t + alpha[i] * nj[i]
+            rhs.append(-eq[j] - t)
+        t = gamma[0]
+        for i in range(1, N):
+            t = t + gamma[i]
+        rhs.append(-eq[-1] - t)
+        dL0 = cramer3(*args, *eta, *rhs) if N == 3 else cramer2(*args, *eta, *rhs)
+        du = list(dL0)
+        dFz = []
+        steps = []
+        for i in range(N):
+            dl = dL0[i]
+            steps.append(abs(dl) / (abs(u[i]) + 1e-12))
+            s = absf[i] + fc
+            dx = alpha[i] + beta[i] * dl
+            dz = gamma[i] + eta[i] * dl
+            du.append(dx)
+            dFz.append(dz)
+            steps.append(abs(dx) / s)
+            steps.append(abs(dz) / s)
+        du += dFz
+        return rn, du, _nanmax(steps)
+
+
+def _cramer3_rows(R0, R1, R2, b0, b1, b2, out):
+    """:func:`solvers.linalg.cramer3` on rows: A = [R0; R1; R2] (each (3, k): row r of A
+    across the problems), b = (b0, b1, b2) (k,) -> x (3, k) in ``out``, with every product
+    and sum of cramer3 in its order, but 22 calls on (3, k) blocks instead of 47 on rows.
+
+    The cyclic index shifts of the cofactors are views of rows doubled as [R0, R0[:2]]:
+    rows 1:4 are (R[1], R[2], R[0]) and rows 2:5 are (R[2], R[0], R[1])."""
+    k = R0.shape[1]
+    W = np.empty((3, 5, k))
+    for w, r in zip(W, (R0, R1, R2)):
+        w[:3] = r
+        w[3:] = r[:2]
+    W0, W1, W2 = W
+    co = W1[1:4] * W2[2:5]  # (e i - f h, f g - d i, d h - e g)
+    co -= W1[2:5] * W2[1:4]
+    c1 = W0[2:5] * W2[1:4]  # (c h - bb i, a i - c g, bb g - a h)
+    c1 -= W0[1:4] * W2[2:5]
+    c2 = W0[1:4] * W1[2:5]  # (bb f - c e, c d - a f, a e - bb d)
+    c2 -= W0[2:5] * W1[1:4]
+    det = _rowsum(R0 * co)  # a co_a + bb co_b + c co_c
+    np.multiply(co, b0, out=out)
+    c1 *= b1
+    out += c1
+    c2 *= b2
+    out += c2
+    out /= det
+
+
+def _rowsum(x, out=None):
+    """Sum of the rows of x (N, k) in order (x_0 + x_1) + x_2 ..., as numpy sums a short axis."""
+    out = np.add(x[0], x[1], out=out)
+    for i in range(2, len(x)):
+        out += x[i]
+    return out
 
 
 class DKSystem(_CableSystem):

@@ -24,7 +24,7 @@ import numpy as np
 from solvers.newton import NewtonOptions
 from solvers.problem import input_names
 from solvers.robot import CONF_DIR, load_robot
-from solvers.strategy import DEFAULT_GUESS, Strategy
+from solvers.strategy import DEFAULT_GUESS, GuessSpec, Strategy
 
 from .candidates import build_candidates
 from .data import DatasetSpec, generate
@@ -136,6 +136,10 @@ def synthesize(run_dir: str | Path, options: SynthOptions = SynthOptions(), prog
         synth.fit(cands.outcomes)
         fit_s = time.perf_counter() - t0
         strategy.order = [cands.specs[c] for c in synth.order_]
+        if all(g.name != DEFAULT_GUESS for g in strategy.order):
+            # S_r costs nothing to build and generalizes: try it last when the synthesis set did
+            # not need it (measured: without it 39 of 20,000 held-out 3-1 IK poses failed)
+            strategy.order.append(GuessSpec(DEFAULT_GUESS))
         used = {DEFAULT_GUESS} | {s for g in strategy.order for s in (g.base, g.donor) if s}
         strategy.sources = {k: v for k, v in sources.items() if k in used}
         held_spec = dataclasses.replace(verify_spec, seed=verify_spec.seed + options.heldout_seed_offset,

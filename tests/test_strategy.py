@@ -31,6 +31,7 @@ def test_strategy_yaml_reloads_and_matches_the_in_process_run(synthesized, tmp_p
     run_dir, res = synthesized
     loaded = Strategy.load(res.path)
     assert [g.name for g in loaded.order] == [g.name for g in res.strategy.order]
+    assert "S_r" in [g.name for g in loaded.order]  # always tried, last when greedy did not pick it
     assert loaded.heldout["rows"] > 0 and "coverage" in loaded.heldout
     robot = load_robot("cdpr31")
     rng = np.random.default_rng(30)
