@@ -41,8 +41,6 @@ __all__ = [
 
 def _where(cond, a, b):
     """``np.where`` that also selects between intervals (which own a ``where`` method)."""
-    if type(cond) is bool:  # Python floats (the scalar path of the Newton solver)
-        return a if cond else b
     if hasattr(a, "where"):
         return a.where(cond, b)
     return np.where(cond, a, b)
@@ -80,10 +78,11 @@ def _core(L0, Fx, Fz, w):
     ta = _sqrt(ta2)
     fzc = Fz * c
     tatb = ta * tb
-    same_sign = _mid(fzc) > 0
     # For Fz c > 0, T_A T_B - Fz c cancels; (T_A T_B)^2 - (Fz c)^2 = Fx^2 (Fx^2 + c^2 + Fz^2).
-    s_stable = fx2 * (ta2 + fz2) / (tatb + fzc)
-    s = _where(same_sign, s_stable, tatb - fzc)
+    if type(fzc) is float:  # Python floats: only the branch taken
+        s = fx2 * (ta2 + fz2) / (tatb + fzc) if fzc > 0 else tatb - fzc
+    else:
+        s = _where(_mid(fzc) > 0, fx2 * (ta2 + fz2) / (tatb + fzc), tatb - fzc)
     return wl, c, fx2, ta, tb, tatb, s
 
 

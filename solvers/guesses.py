@@ -16,17 +16,17 @@ NO_INTERSECTION_DEPTH = 1e-3
 def _rigid_forces(robot: Robot, pose: np.ndarray, M) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Chords rho (K, N) and straight-leg forces Fx, Fz (K, N) at poses (K, pose_dim)."""
     ph = robot.pose_dim - 1
-    dh = pose[:, None, :ph] - robot.horizontal_anchors[None]
-    dz = pose[:, None, ph] - robot.anchors[None, :, 2]
-    vec = np.concatenate([dh, dz[..., None]], axis=2)  # B - A_i (K, N, p)
-    rho = np.linalg.norm(vec, axis=2)
+    vec = pose[:, None, :] - robot.pose_anchors[None]  # B - A_i (K, N, pose_dim)
+    sq = vec * vec
+    h2 = sq[..., 0] if ph == 1 else sq[..., 0] + sq[..., 1]
+    rho = np.sqrt(h2 + sq[..., ph])
     u = vec / rho[..., None]
-    K = len(pose)
-    rhs = np.zeros((K, ph + 1))
-    rhs[:, ph] = -np.broadcast_to(np.asarray(M, dtype=float), (K,)) * G
+    rhs = np.zeros((len(pose), ph + 1))
+    rhs[:, ph] = M
+    rhs[:, ph] *= -G
     t = solve_small(np.swapaxes(u, 1, 2), rhs)  # sum_i t_i u_i = (0, .., -M g)
-    h = np.linalg.norm(dh, axis=2)
-    return rho, t * h / rho, t * dz / rho
+    t /= rho
+    return rho, t * np.sqrt(h2), t * vec[..., ph]
 
 
 def rigid_ik(robot: Robot, pose, M) -> np.ndarray:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import enum
 import math
+import operator
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -130,16 +131,16 @@ def newton(system: System, x0: np.ndarray, options: NewtonOptions = NewtonOption
     if kernel is None:
         _newton_generic(system, out, options, chunk, threads)
     elif K <= SCALAR_MAX:
-        with np.errstate(all="ignore"):
-            for j in range(K):
-                _newton_one(kernel, j, out, options)
+        for j in range(K):
+            _newton_one(kernel, j, out, options)
     else:
         _newton_batched(kernel, out, options, chunk, threads)
     if options.admissible:
-        conv = status == _CONVERGED
-        if conv.any():
-            ok = system.admissible(x)
-            status[conv & ~ok] = _INADMISSIBLE
+        bad = status == _CONVERGED
+        if bad.any():
+            bad &= ~system.admissible(x)
+            if bad.any():
+                status[bad] = _INADMISSIBLE
     return NewtonResult(x=x, status=status, iterations=iterations, residual=residual)
 
 
@@ -172,12 +173,13 @@ def _newton_one(kernel, j: int, out, options: NewtonOptions, u: list | None = No
             if du is None:
                 rn, du, dstep = kernel.step1(u, data)
             last = dstep
-            u = [a + b for a, b in zip(u, du)]
+            u = list(map(operator.add, u, du))
     except ArithmeticError:
         rows = slice(j, j + 1)
         U = x[rows].T.copy() if start is None else np.array(start, dtype=float)[:, None]
-        _newton_rows(kernel, U, kernel.pack(rows), np.arange(j, j + 1), np.full(1, it0, dtype=np.int32),
-                     np.full(1, last0), out, options, False, tail=False)
+        with np.errstate(all="ignore"):
+            _newton_rows(kernel, U, kernel.pack(rows), np.arange(j, j + 1), np.full(1, it0, dtype=np.int32),
+                         np.full(1, last0), out, options, False, tail=False)
         return
     x[j] = u
     status[j], iterations[j], residual[j] = code, it, rn

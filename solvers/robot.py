@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, replace
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -67,6 +68,22 @@ class Robot:
     def horizontal_anchors(self) -> np.ndarray:
         """Horizontal coordinates of the anchors, (N, pose_dim - 1)."""
         return self.anchors[:, :1] if self.planar else self.anchors[:, :2]
+
+    @cached_property
+    def barycentric_map(self) -> tuple[np.ndarray, np.ndarray]:
+        """(P (2, 3), q (3,)): the barycentric coordinates of a horizontal point xy in the
+        anchor triangle (spatial robots) are xy @ P + q."""
+        A = self.horizontal_anchors
+        T = np.stack([A[0] - A[2], A[1] - A[2]], axis=1)  # T (l1, l2) = xy - A3
+        Tinv = np.linalg.inv(T)
+        P = np.column_stack([Tinv.T, -Tinv.T.sum(axis=1)])
+        q = np.array([0.0, 0.0, 1.0]) - A[2] @ P
+        return P, q
+
+    @property
+    def pose_anchors(self) -> np.ndarray:
+        """The anchors in pose coordinates, (N, pose_dim): (x, z) planar, (x, y, z) spatial."""
+        return self.anchors[:, ::2] if self.planar else self.anchors
 
     @property
     def pose_names(self) -> list[str]:

@@ -231,6 +231,7 @@ class Strategy:
         residual = np.full(K, np.nan)
         time_us = np.zeros(K)
         solved = np.zeros(K, dtype=bool)
+        newton_status = np.zeros(K, dtype=np.int8)
 
         def charge(rows, t0):
             if len(rows):
@@ -268,10 +269,11 @@ class Strategy:
             x[done], guess[done], residual[done] = res.x[ok], spec.name, res.residual[ok]
             status[done] = "ok"
             solved[done] = True
-            if len(done) < len(todo):
-                message[todo[~ok]] = [NewtonStatus(s).message for s in res.status[~ok]]
+            newton_status[todo] = res.status
             charge(todo, t0)
             todo = todo[~ok]
+        if len(todo) and not fallback:  # the last Newton outcome says why
+            message[todo] = [NewtonStatus(s).message for s in newton_status[todo]]
         if fallback and len(todo):
             t0 = time.perf_counter()
             sub = rows(system, todo, K)
@@ -282,7 +284,7 @@ class Strategy:
             ok = tr.ok
             x[todo[ok]], guess[todo[ok]] = tr.x[ok], "robust"
             residual[todo[ok]] = rows(sub, np.flatnonzero(ok), len(todo)).scaled_residual(tr.x[ok]) if ok.any() else []
-            status[todo[ok]], message[todo[ok]] = "ok", ""
+            status[todo[ok]] = "ok"
             solved[todo[ok]] = True
             nb = tr.boundary
             status[todo[nb]] = "invalid"
@@ -291,11 +293,9 @@ class Strategy:
             gave_up = ~ok & ~nb
             message[todo[gave_up]] = [f"robust solver gave up at t={t:.3g}" for t in tr.t[gave_up]]
             charge(todo, t0)
-        solved = np.flatnonzero(solved)
-        if len(solved):
-            message[solved] = ""
         certified = np.zeros(K, dtype=bool)
-        if certify and len(solved):
+        solved = np.flatnonzero(solved) if certify else ()
+        if len(solved):
             t0 = time.perf_counter()
             certified[solved] = krawczyk(rows(system, solved, K), x[solved], self.newton.eps)
             charge(solved, t0)

@@ -247,8 +247,7 @@ class IKSystem(_CableSystem):
         return np.concatenate([np.abs(L0) + 1e-12, fs, fs], axis=1)
 
     def admissible(self, u):
-        L0, Fx, _ = self.split(u)
-        return np.all(L0 > 0, axis=1) & np.all(Fx > 0, axis=1)
+        return (u[:, :2 * self.N] > 0).all(axis=1)  # the L0 and Fx columns
 
 
 def _eliminate(r_h, r_v, a, b, c, d, e, f):
