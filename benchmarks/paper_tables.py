@@ -76,7 +76,7 @@ def full_config(experiment: str):
     from sweep.config import register
 
     register()
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
+    with initialize_config_dir(config_dir=str(CONF_DIR)):
         cfg = compose("config", overrides=[f"experiment={experiment}"])
     return OmegaConf.to_object(cfg)
 

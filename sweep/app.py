@@ -209,7 +209,12 @@ def run_job(cfg: SweepConfig, progress: bool = False) -> dict[str, Any]:
             "objective": float(np.mean(values)) if values else float("nan")}
 
 
-@hydra.main(config_path=str(CONF_DIR), config_name="config", version_base=None)
+#: the config-selected targets Hydra may instantiate: our callbacks and sweeper, the launcher
+#: and sweeper plugins, Optuna's samplers
+TRUSTED_TARGETS = ["sweep.*", "hydra_plugins.*", "hydra._internal.core_plugins.*", "optuna.samplers.*"]
+
+
+@hydra.main(config_path=str(CONF_DIR), config_name="config", execution_whitelist=TRUSTED_TARGETS)
 def task(cfg: DictConfig) -> float:
     """One Hydra job; returns the objective for the Optuna sweeper."""
     try:

@@ -108,6 +108,6 @@ class SweepConfig:
 def register() -> None:
     """Register the schemas (idempotent)."""
     cs = ConfigStore.instance()
-    cs.store(name="cdpr_config", node=SweepConfig)
-    cs.store(group="model", name="model_schema", node=ModelConfig)
-    cs.store(group="space", name="space_schema", node=SpaceConfig)
+    cs.store(name="cdpr_config", node=SweepConfig, replace=True)
+    cs.store(group="model", name="model_schema", node=ModelConfig, replace=True)
+    cs.store(group="space", name="space_schema", node=SpaceConfig, replace=True)

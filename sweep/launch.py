@@ -32,7 +32,7 @@ def _compose(overrides: list[str]):
     keep = [o for o in overrides if not o.startswith("-") and not o.startswith("bundle=")
             and (o.startswith("hydra/sweeper=") or not o.startswith(("hydra/", "hydra.", "+hydra")))
             and not parser.parse_override(o).is_sweep_override()]
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
+    with initialize_config_dir(config_dir=str(CONF_DIR)):
         return compose(config_name="config", overrides=keep, return_hydra_config=True)
 
 

@@ -591,7 +591,7 @@ def test_cluster_example_config_gives_a_valid_sbatch_script(tmp_path: Path) -> N
     register()
     # The example as shipped, with what this one-node test cluster lacks (a gpu partition,
     # GPUs) swapped for what it has.
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
+    with initialize_config_dir(config_dir=str(CONF_DIR)):
         cfg = compose("config", overrides=["experiment=smoke", "hydra/launcher=slurm_cluster",
                                            f"results_root={tmp_path}", "hydra.launcher.partition=debug",
                                            "hydra.launcher.gres=null", "hydra.launcher.mem_gb=1",

@@ -24,7 +24,7 @@ PAPER_EXPERIMENTS = sorted(p.stem for p in (CONF_DIR / "experiment").glob("paper
 
 def _compose(overrides: list[str]):
     register()
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
+    with initialize_config_dir(config_dir=str(CONF_DIR)):
         return OmegaConf.to_object(compose("config", overrides=overrides))
 
 
