@@ -158,6 +158,17 @@ class Doc:
         parts = [f"`{c.split()[1]}` {f(s)} s" for c, s in zip(rec["commands"], rec["seconds"])]
         return f"{f(rec['total_s'] / 60, 2)} min ({', '.join(parts)})"
 
+    def open_section(self, key: str, title: str) -> Path | None:
+        """Append the heading and run header of study ``key``; its run (None: not run)."""
+        self.lines += [f"## {title}", ""] + self.run_header(key)
+        return self.runs[key][0]
+
+    @staticmethod
+    def train_meta(run: Path) -> dict:
+        """meta.json of the run's training dataset."""
+        dataset = studies._table(run)["dataset"].iloc[0]
+        return json.loads((run.parent / "datasets" / dataset / "meta.json").read_text())
+
     def run_header(self, key: str) -> list[str]:
         run, scale = self.runs[key]
         if run is None:
@@ -339,15 +350,14 @@ def section_sr(doc: Doc) -> dict:
 
 
 def section_mass_limit(doc: Doc) -> None:
-    doc.lines += ["## 2-1 mass limit M_l(d, x_min) (V.A.2)", ""] + doc.run_header("mass_limit")
-    run, _ = doc.runs["mass_limit"]
+    run = doc.open_section("mass_limit", "2-1 mass limit M_l(d, x_min) (V.A.2)")
     if run is None:
         return
     r = doc.timed("mass_limit", studies.mass_limit_study, run)
     src = doc.source("mass_limit")
     best, sp, ce = r["best"], r["paper_2_softplus"], r["paper_5_celu"]
     train = studies._run_config(run)["dataset"]
-    meta = json.loads((run.parent / "datasets" / studies._table(run)["dataset"].iloc[0] / "meta.json").read_text())
+    meta = doc.train_meta(run)
     ms = [m["newton_success"] for m in r["models"]]
     tr = studies._table(run)
     per_nn = float((tr.groupby("job_key")["train_s"].first().sum()) / len(tr))
@@ -378,8 +388,7 @@ def section_mass_limit(doc: Doc) -> None:
 
 
 def section_ik21(doc: Doc) -> None:
-    doc.lines += ["## 2-1 IK (V.A)", ""] + doc.run_header("ik21")
-    run, _ = doc.runs["ik21"]
+    run = doc.open_section("ik21", "2-1 IK (V.A)")
     if run is None:
         return
     r = doc.timed("ik21", studies.ik21_pose_error, run)
@@ -388,7 +397,7 @@ def section_ik21(doc: Doc) -> None:
         doc.used.add(s["heldout"]["heldout_dataset"])
     src = doc.source("ik21")
     best = next(m for m in r["models"] if m["model_id"] == r["by_l0_error"][0])
-    meta = json.loads((run.parent / "datasets" / studies._table(run)["dataset"].iloc[0] / "meta.json").read_text())
+    meta = doc.train_meta(run)
     succ = [m["newton_success"] for m in r["models"]]
     pe = best.get("pose_error", {})
     rows = [
@@ -440,13 +449,12 @@ def _coverage(doc: Doc, s: dict, key: str) -> Path:
 
 
 def section_dk21(doc: Doc) -> None:
-    doc.lines += ["## 2-1 DK (V.B)", ""] + doc.run_header("dk21")
-    run, _ = doc.runs["dk21"]
+    run = doc.open_section("dk21", "2-1 DK (V.B)")
     if run is None:
         return
     r = doc.timed("dk21", studies.dk21_iterations, run)
     src = doc.source("dk21")
-    meta = json.loads((run.parent / "datasets" / studies._table(run)["dataset"].iloc[0] / "meta.json").read_text())
+    meta = doc.train_meta(run)
     models = [m for m in r["models"] if "less" in m]
     best = min(models, key=lambda m: (m["nn_failures"], m["nn_mean_iter"] or 99))
     sr = r["sr"]
@@ -514,7 +522,7 @@ def section_ik31(doc: Doc) -> None:
         shown.append(key)
         src = scale["size"]
         tr = studies._table(run)
-        meta = json.loads((run.parent / "datasets" / tr["dataset"].iloc[0] / "meta.json").read_text())
+        meta = doc.train_meta(run)
         best = tr.sort_values("newton_success", ascending=False).iloc[0]
         n_verify = int(studies._verify(run, tr).meta["rows"])
         fails = int(round((1 - best["newton_success"]) * n_verify))
@@ -566,13 +574,13 @@ def section_ik31(doc: Doc) -> None:
 
 
 def section_dk31(doc: Doc) -> None:
-    doc.lines += ["## 3-1 DK (VI.B)", ""] + doc.run_header("dk31")
-    run, scale = doc.runs["dk31"]
+    run = doc.open_section("dk31", "3-1 DK (VI.B)")
     if run is None:
         return
+    scale = doc.runs["dk31"][1]
     src = scale["size"]
     tr = studies._table(run)
-    meta = json.loads((run.parent / "datasets" / tr["dataset"].iloc[0] / "meta.json").read_text())
+    meta = doc.train_meta(run)
     verify = studies._verify(run, tr)
     sr = studies._sr_figures(verify.frame)
     best = tr.sort_values("newton_success", ascending=False).iloc[0]

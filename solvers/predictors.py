@@ -28,8 +28,7 @@ import numpy as np
 __all__ = [
     "FORMAT",
     "ACTIVATIONS",
-    "mlp_forward",
-    "artifact_arrays",
+    "MLP",
     "Predictor",
     "load_predictor",
     "sha256_file",
@@ -83,65 +82,18 @@ def _check_network(layers: Layers, activations: Sequence[str], x_mean: np.ndarra
         raise ValueError(f"output layer has {fan_in} outputs, normalization has {y_mean.shape[0]}")
 
 
-def mlp_forward(
-    X: np.ndarray,
-    layers: Layers,
-    activations: Sequence[str],
-    x_mean: np.ndarray,
-    x_std: np.ndarray,
-    y_mean: np.ndarray,
-    y_std: np.ndarray,
-) -> np.ndarray:
-    """Unstandardized float64 predictions (K, n_out) for inputs ``X`` (K, n_in), in the data's units."""
-    X = np.asarray(X, dtype=np.float64)
-    if X.ndim != 2 or X.shape[1] != x_mean.shape[0]:
-        raise ValueError(f"X must have shape (K, {x_mean.shape[0]}), got {X.shape}")
-    h = (X - x_mean) / x_std
-    for (w, b), name in zip(layers, activations):
-        h = ACTIVATIONS[name](h @ w + b)
-    w, b = layers[-1]
-    return (h @ w + b) * y_std + y_mean
-
-
-def artifact_arrays(
-    layers: Layers,
-    activations: Sequence[str],
-    x_mean: np.ndarray,
-    x_std: np.ndarray,
-    y_mean: np.ndarray,
-    y_std: np.ndarray,
-    meta: dict[str, Any],
-) -> dict[str, np.ndarray]:
-    """The named arrays of a ``cdpr-mlp/1`` artifact (for ``np.savez(file, **arrays)``)."""
-    x_mean, x_std, y_mean, y_std = (np.asarray(a, dtype=np.float64) for a in (x_mean, x_std, y_mean, y_std))
-    _check_network(layers, activations, x_mean, y_mean)
-    arrays = {
-        "format": np.array(FORMAT),
-        "activations": np.array(list(activations), dtype=np.str_),
-        "x_mean": x_mean,
-        "x_std": x_std,
-        "y_mean": y_mean,
-        "y_std": y_std,
-        "meta": np.array(json.dumps(meta, sort_keys=True)),
-    }
-    for i, (w, b) in enumerate(layers):
-        arrays[f"W{i}"] = np.asarray(w, dtype=np.float32)
-        arrays[f"b{i}"] = np.asarray(b, dtype=np.float32)
-    return arrays
-
-
 @dataclass(frozen=True, eq=False)
-class Predictor:
-    """A loaded MLP; arrays are float64 and read-only. ``predict`` maps (K, n_in) inputs to (K, n_out) outputs."""
+class MLP:
+    """An MLP and its standardization: ``layers`` ((W (fan_in, fan_out), b (fan_out,)), ...),
+    input layer first, one activation per hidden layer (the output layer has none); the
+    network maps ``(x - x_mean) / x_std`` (n_in,) to ``(y - y_mean) / y_std`` (n_out,)."""
 
-    layers: tuple[tuple[np.ndarray, np.ndarray], ...]
+    layers: Layers
     activations: tuple[str, ...]
     x_mean: np.ndarray
     x_std: np.ndarray
     y_mean: np.ndarray
     y_std: np.ndarray
-    meta: dict[str, Any]
-    sha256: str
 
     @property
     def n_in(self) -> int:
@@ -150,6 +102,45 @@ class Predictor:
     @property
     def n_out(self) -> int:
         return self.y_mean.shape[0]
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        """Unstandardized float64 predictions (K, n_out) for inputs ``X`` (K, n_in), in the data's units."""
+        X = np.asarray(X, dtype=np.float64)
+        if X.ndim != 2 or X.shape[1] != self.n_in:
+            raise ValueError(f"X must have shape (K, {self.n_in}), got {X.shape}")
+        h = (X - self.x_mean) / self.x_std
+        for (w, b), name in zip(self.layers, self.activations):
+            h = ACTIVATIONS[name](h @ w + b)
+        w, b = self.layers[-1]
+        return (h @ w + b) * self.y_std + self.y_mean
+
+    def artifact_arrays(self, meta: dict[str, Any]) -> dict[str, np.ndarray]:
+        """The named arrays of a ``cdpr-mlp/1`` artifact (for ``np.savez(file, **arrays)``)."""
+        x_mean, x_std, y_mean, y_std = (np.asarray(a, dtype=np.float64)
+                                        for a in (self.x_mean, self.x_std, self.y_mean, self.y_std))
+        _check_network(self.layers, self.activations, x_mean, y_mean)
+        arrays = {
+            "format": np.array(FORMAT),
+            "activations": np.array(list(self.activations), dtype=np.str_),
+            "x_mean": x_mean,
+            "x_std": x_std,
+            "y_mean": y_mean,
+            "y_std": y_std,
+            "meta": np.array(json.dumps(meta, sort_keys=True)),
+        }
+        for i, (w, b) in enumerate(self.layers):
+            arrays[f"W{i}"] = np.asarray(w, dtype=np.float32)
+            arrays[f"b{i}"] = np.asarray(b, dtype=np.float32)
+        return arrays
+
+
+@dataclass(frozen=True, eq=False)
+class Predictor(MLP):
+    """A loaded artifact: its MLP (float64, read-only arrays), the trainer's ``meta`` and the
+    file's ``sha256``. ``predict`` maps (K, n_in) inputs to (K, n_out) outputs."""
+
+    meta: dict[str, Any]
+    sha256: str
 
     @property
     def inputs(self) -> tuple[str, ...] | None:
@@ -162,10 +153,6 @@ class Predictor:
         """Output variable names from ``meta["outputs"]``, if the trainer recorded them."""
         names = self.meta.get("outputs")
         return None if names is None else tuple(names)
-
-    def predict(self, X: np.ndarray) -> np.ndarray:
-        """(K, n_in) -> (K, n_out) float64, unstandardized."""
-        return mlp_forward(X, self.layers, self.activations, self.x_mean, self.x_std, self.y_mean, self.y_std)
 
 
 def _float64_readonly(a: np.ndarray) -> np.ndarray:

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from solvers.predictors import artifact_arrays, mlp_forward
+from solvers.predictors import MLP
 
 from .jobs import atomic_write_bytes
 from .models import MLPSpec, StackedMLP
@@ -66,8 +66,7 @@ class TrainConfig:
 
 @dataclass(frozen=True, eq=False)
 class TrainedModel:
-    """One trained MLP in numpy: float32 ``weights`` [(W (fan_in, fan_out), b (fan_out,)), ...] and
-    float64 standardization (``x_mean``/``x_std`` (n_in,), ``y_mean``/``y_std`` (n_out,)).
+    """One trained MLP in numpy: ``net`` holds its float32 layers and float64 standardization.
 
     ``curve[e]`` is epoch ``e``'s loss (mean over its batches of the summed per-variable MSE of
     standardized outputs), ``final_loss == curve[-1]``; ``train_s`` is the wall time in seconds of
@@ -76,18 +75,14 @@ class TrainedModel:
 
     spec: MLPSpec
     seed: int
-    weights: list[tuple[np.ndarray, np.ndarray]] = field(repr=False)
-    x_mean: np.ndarray
-    x_std: np.ndarray
-    y_mean: np.ndarray
-    y_std: np.ndarray
+    net: MLP = field(repr=False)
     final_loss: float
     train_s: float
     curve: list[float] = field(repr=False)
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         """(K, n_in) inputs -> (K, n_out) float64 outputs in the data's units."""
-        return mlp_forward(X, self.weights, self.spec.activations, self.x_mean, self.x_std, self.y_mean, self.y_std)
+        return self.net.predict(X)
 
 
 def standardization(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -198,11 +193,7 @@ def train_many(
             trained[m] = TrainedModel(
                 spec=specs[m],
                 seed=int(seeds[m]),
-                weights=stack.net.model_layers(j),
-                x_mean=x_mean,
-                x_std=x_std,
-                y_mean=y_mean,
-                y_std=y_std,
+                net=MLP(tuple(stack.net.model_layers(j)), tuple(specs[m].activations), x_mean, x_std, y_mean, y_std),
                 final_loss=curves[m][-1],
                 train_s=stack.seconds,
                 curve=curves[m],
@@ -213,9 +204,7 @@ def train_many(
 def save_artifact(path: str | os.PathLike[str], model: TrainedModel, meta: dict[str, Any]) -> str:
     """Write ``model`` with the JSON-able ``meta`` as a ``cdpr-mlp/1`` ``.npz`` (see
     :mod:`solvers.predictors`), atomically; returns the hex sha256 of the file's bytes."""
-    arrays = artifact_arrays(
-        model.weights, model.spec.activations, model.x_mean, model.x_std, model.y_mean, model.y_std, meta
-    )
+    arrays = model.net.artifact_arrays(meta)
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     data = buf.getvalue()

@@ -148,7 +148,7 @@ def test_batched_training_equals_one_by_one(data, trained):
     for model, spec, seed in zip(trained, SPECS, SEEDS):
         layers, curve = reference_train(spec, seed, *data, CFG)
         assert model.spec == spec and model.seed == seed
-        for (w, b), (w_ref, b_ref) in zip(model.weights, layers, strict=True):
+        for (w, b), (w_ref, b_ref) in zip(model.net.layers, layers, strict=True):
             np.testing.assert_allclose(w, w_ref, rtol=1e-4, atol=1e-5)
             np.testing.assert_allclose(b, b_ref, rtol=1e-4, atol=1e-5)
         np.testing.assert_allclose(model.curve, curve, rtol=1e-5)
@@ -159,7 +159,7 @@ def test_training_is_deterministic(data, trained):
     again = train_many(SPECS, SEEDS, *data, CFG, progress=False)
     for a, b in zip(trained, again):
         assert a.curve == b.curve
-        for (wa, ba), (wb, bb) in zip(a.weights, b.weights):
+        for (wa, ba), (wb, bb) in zip(a.net.layers, b.net.layers):
             np.testing.assert_array_equal(wa, wb)
             np.testing.assert_array_equal(ba, bb)
 
@@ -201,12 +201,12 @@ def test_artifact_round_trip_and_torch_agreement(tmp_path, data, trained):
 
         mlp = reference_mlp(model.spec, 0)
         with torch.no_grad():
-            for lin, (w, b) in zip([l for l in mlp if isinstance(l, nn.Linear)], model.weights):
+            for lin, (w, b) in zip([l for l in mlp if isinstance(l, nn.Linear)], model.net.layers):
                 lin.weight.copy_(torch.from_numpy(w.T))
                 lin.bias.copy_(torch.from_numpy(b))
-            xs = torch.tensor((X - model.x_mean) / model.x_std, dtype=torch.float32)
+            xs = torch.tensor((X - model.net.x_mean) / model.net.x_std, dtype=torch.float32)
             want = mlp(xs).double().numpy()
-        np.testing.assert_allclose((got - model.y_mean) / model.y_std, want, rtol=1e-5, atol=1e-5)
+        np.testing.assert_allclose((got - model.net.y_mean) / model.net.y_std, want, rtol=1e-5, atol=1e-5)
 
 
 def test_hash_mismatch_is_refused(tmp_path, trained):
