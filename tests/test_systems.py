@@ -14,7 +14,8 @@ from solvers.systems import DKSystem, Formulation, IKSystem, MassLimitSystem
 
 from helpers import random_masses, random_poses
 
-VECTORS = Path(__file__).resolve().parents[2] / "shared" / "vectors"
+VECTORS = Path(__file__).resolve().parent / "vectors"  # a copy of ../shared/vectors (see its README)
+SHARED_VECTORS = Path(__file__).resolve().parents[2] / "shared" / "vectors"
 ROBOTS = ["cdpr21", "cdpr31"]
 
 
@@ -23,6 +24,12 @@ def _vectors(name):
     if not path.is_file():
         pytest.fail(f"reference vectors missing: {path}")
     return pd.read_csv(path)
+
+
+@pytest.mark.skipif(not SHARED_VECTORS.is_dir(), reason=f"{SHARED_VECTORS} is not on this machine")
+@pytest.mark.parametrize("name", ["ik21", "ik31", "dk21", "dk31", "mass_limit21"])
+def test_vendored_vectors_match_shared(name):
+    assert (VECTORS / f"{name}.csv").read_bytes() == (SHARED_VECTORS / f"{name}.csv").read_bytes()
 
 
 def _ik_system(robot_name, kind="ik"):
