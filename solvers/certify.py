@@ -14,32 +14,65 @@ with F(x) enclosed at the point and J(X) enclosing J(y) for every y in X. The bo
 real set [x - r, x + r] (a ball <x, r> needs no rounding of its endpoints).
 
 IK and DK systems (:class:`~solvers.systems.IKSystem`, :class:`~solvers.systems.DKSystem` with
-N = pose_dim cables: 2-1 and 3-1) take a structured path, in chunks of ``CHUNK`` rows on a
-thread pool:
+N = pose_dim cables: 2-1 and 3-1) take a structured path, in chunks of ``CHUNK`` rows. Its
+arrays are batch-last, (..., k) for the k rows of a chunk, so that numpy's loops run over
+contiguous rows of k floats. Unknowns [H (p = pose_dim: the IK's L0, the DK's pose), Fx (N),
+Fz (N)], equations [r_h (N), r_v (N), equilibrium (ph = p - 1 horizontal, 1 vertical)],
+n = p + 2N.
 
 - F(x) and J(X) are the model's own formulas (:mod:`solvers.cable`, and the geometry and
   equilibrium of :mod:`solvers.systems`) evaluated in midpoint-radius arithmetic
   (:class:`~solvers.interval.Ball`): a few float operations per operation, no min/max of
-  four products, no ``nextafter``. Only the nonzero blocks of J are evaluated: the per-cable
-  catenary derivatives and, for the DK, the pose-dependent geometry; the other entries are
-  exact (0, +-1, and the IK's horizontal unit vectors, which are float data of the system).
-  The data w, EA and M enter as exact reals: 1/EA and M g are enclosed, not rounded. A finite
-  enclosure of J(X) also proves F smooth on X (every denominator of the formulas, e.g. Fx^2,
-  T_A, T_B and the DK's h, is bounded away from 0 on X, so sign(Fx) is constant there).
-- Y is an approximate inverse of J(x) by the block elimination of the Newton step (per-cable
-  2x2 blocks, then the pose_dim x pose_dim Schur system by the adjugate): no LAPACK call per
-  row. Its accuracy is not trusted: the test measures I - Y Jm.
-- With J(X) in <Jm, Jr> and F(x) in <fm, fr> (balls), and Y the float matrix,
+  four products, no ``nextafter``. Only the nonzero blocks of J are evaluated and used: the
+  per-cable catenary derivatives and, for the DK, the pose-dependent geometry; the other
+  entries are exact (0, +-1, and the IK's horizontal unit vectors, which are float data of the
+  system). The data w, EA and M enter as exact reals: 1/EA and M g are enclosed, not rounded. A
+  finite enclosure of J(X) also proves F smooth on X (every denominator of the formulas, e.g.
+  Fx^2, T_A, T_B and the DK's h, is bounded away from 0 on X, so sign(Fx) is constant there).
+- Y is the exact product, never formed, of the float factors of the block elimination of the
+  Newton step: per cable the 2x2 block [b c; e f] = d(r_h, r_v)/d(Fx, Fz) of Jm has the
+  approximate inverse [P Q; R S] (its adjugate), and
 
-      |Y F(x)|       <= |fl(Y fm)| + |Y| (fr + g |fm|)
-      |I - Y J(X)| r <= |fl(I - Y Jm)| r / (1 - u) + |Y| ((Jr + g |Jm|) r)
+      Y = [Yh; Gx Yh + Dx; Gz Yh + Dz],   Dx = [diag P, diag Q, 0],  Dz = [diag R, diag S, 0],
 
-  where g = (n + 2) u >= gamma_{n+1} bounds the error of a floating-point dot product of
-  length n in any summation order, with or without FMA (the products are numpy matmuls). The
-  right-hand side is a sum of products of nonnegative floats with fewer than 8000 roundings
-  (1/(1 - u) included), so its exact value is below the computed one times SAFE = 1 + 2^-40,
-  plus TINY = 1e-200 for products that underflow (each off by <= 2^-1075, times at most
-  |Y| r < BIG^2: |Y| and r below BIG = 1e50 are checked).
+  Gx = -fl(P Hh + Q Hv), Gz = -fl(R Hh + S Hv) (N x p, diagonal for the IK) with Hh, Hv the
+  H columns of the r_h and r_v rows of Jm, and Yh (p x n) the rows of H (the p x p Schur
+  system by the adjugate: no LAPACK call per row). The accuracy of Yh, P, Q, R, S is not
+  trusted: the test measures I - Y Jm. Ybar = [|Yh|; |Gx||Yh| + |Dx|; |Gz||Yh| + |Dz|] >= |Y|,
+  and Yt, the magnitudes of fl(Y) = [Yh; fl(Gx Yh + Dx); fl(Gz Yh + Dz)] (for a diagonal Gx,
+  |Gx_i| |Yh_ic| = |Y_ic| off the cable's own r_h_i, r_v_i columns), has
+  |Y| <= Yt + gamma_{p+1} Ybar (each entry of fl(Y) sums at most p + 1 products).
+- With J(X) in <Jm, Jr> and F(x) in <fm, fr> (balls), w = fr + Jr r and
+  w2 = g (|fm| + |Jm| r) + gamma_{p+1} w, g = (n + p + 3) u >= gamma_{n+p+2}:
+
+      |Y F(x)| + |I - Y J(X)| r  <=  |y| + c / (1 - u) + Yt w + Ybar w2,
+
+  y = [yH; fl(Gx yH + P fm_h + Q fm_v); fl(Gz yH + R fm_h + S fm_v)], yH = fl(Yh fm),
+  c = [t; |Gx| t + |bxx| r_Fx + |bxz| r_Fz; |Gz| t + |bzx| r_Fx + |bzz| r_Fz], t = |E| r,
+  E = fl(fl(Yh Jm) - [I 0 0]) (p x n) and, on diagonal N x N blocks, bxx = fl(fl(P b + Q e) - 1),
+  bxz = fl(P c + Q f), bzx = fl(R b + S e), bzz = fl(fl(R c + S f) - 1).
+  Proof: |Y F(x)| <= |Y fm| + |Y| fr and |I - Y J(X)| r <= |I - Y Jm| r + |Y| Jr r, so the
+  left-hand side is at most |Y fm| + |I - Y Jm| r + |Y| w. A floating-point dot product of m
+  terms errs by at most gamma_m sum |terms| in any summation order, with or without FMA, and
+  with its exact zero terms skipped (which only shortens it: every product by Jm skips them);
+  so fl(Yh Jm) = Yh Jm + e1, |e1| <= gamma_n |Yh||Jm|, and yH = Yh fm + e2, |e2| <= gamma_n
+  |Yh||fm|. The Fx rows of y then err by at most |Gx||e2| + gamma_{p+2} (|Gx||yH| + |Dx||fm|)
+  <= gamma_{n+p+2} (Ybar |fm|)_Fx (gamma_a + gamma_b + gamma_a gamma_b <= gamma_{a+b}). The H rows
+  of I - Y Jm are -(Yh Jm - [I 0 0]), at most |E| / (1 - u) + |e1| (the 1/(1 - u): the rounding
+  of the subtraction of 1); its Fx rows are -Gx (Yh Jm - [I 0 0]) - [Gx + P Hh + Q Hv,
+  diag(P b + Q e - 1), diag(P c + Q f)], where Gx + P Hh + Q Hv is the rounding error of
+  fl(P Hh + Q Hv), at most gamma_2 |Dx||Jm| in those columns, and the diagonal blocks are
+  within gamma_2 |Dx||Jm| of bxx (1 - u)^-1 and bxz; likewise for Fz. So |Y fm| <= |y| +
+  g Ybar |fm| and |I - Y Jm| r <= c / (1 - u) + g Ybar |Jm| r.
+  The right-hand side is a sum of products of nonnegative floats with fewer than 8000
+  roundings (1/(1 - u) included), so its exact value is below the computed one times
+  SAFE = 1 + 2^-40, plus TINY = 1e-200 for underflows (each product, and each dot product
+  besides its gamma bound, off by at most n 2^-1075, times at most two later factors among
+  |Gx|, |Gz|, |Yh|, P, Q, R, S, r and w, all checked below BIG = 1e50, and Yt < 4 BIG^2).
+- Rows that fail with a large share c (the unpivoted elimination can be poor for a nearly
+  singular per-cable block) are tried again with a dense float Y from LAPACK, in the classical
+  form |fl(Y fm)| + |fl(Y Jm - I)| r / (1 - u) + |Y| (w + w2) (w + w2 >= fr + g |fm| +
+  (Jr + g |Jm|) r, g >= gamma_n).
 
 Other systems take the dense path: :class:`~solvers.interval.Interval` evaluations of
 ``system.residual`` / ``system.jacobian`` and a LAPACK inverse per row.
@@ -51,9 +84,9 @@ All bounds assume IEEE binary64 in round to nearest with gradual underflow;
 from __future__ import annotations
 
 import os
-import threading
 import warnings
 from concurrent.futures import ThreadPoolExecutor
+from typing import NamedTuple
 
 import numpy as np
 
@@ -64,13 +97,13 @@ from .systems import DKSystem, IKSystem, System
 
 __all__ = ["krawczyk", "enclosures", "CHUNK"]
 
-#: rows per chunk: the Ball temporaries (chunk x N floats) stay in cache
-CHUNK = 2048
+#: rows per chunk, the fastest measured (2-core Xeon): smaller chunks pay more of numpy's cost per
+#: call, larger ones fall out of the caches (and of glibc's heap: a page fault per 4 kB on reuse)
+CHUNK = 4096
 SAFE = 1.0 + 2.0 ** -40
 TINY = 1e-200
 BIG = 1e50
 _POOL: ThreadPoolExecutor | None = None
-_TLS = threading.local()
 
 
 def _pool() -> ThreadPoolExecutor:
@@ -87,22 +120,22 @@ def _gamma(n: int) -> float:
 
 def _fp_environment_ok() -> bool:
     """Round to nearest (ties to even) and gradual underflow, as the bounds assume."""
-    one = np.ones(2)
-    tiny = np.full(2, 2.0 ** -1070)
     with np.errstate(all="ignore"):
-        rn = np.all(one + 1.5 * U == 1.0 + 2 * U) and np.all(one + U == 1.0) \
-            and np.all(-one - 1.5 * U == -1.0 - 2 * U) and np.all(-one - U == -1.0)
-        sub = tiny * 2.0 ** -3  # flush to zero would give 0
-        subnormal = np.all(sub == 2.0 ** -1073) and np.all(sub * 4.0 == 2.0 ** -1071)  # and DAZ
-    return bool(rn and subnormal)
+        # 1 + 1.5u, 1 + u and their negatives: ties to even, up and down
+        rn = np.array([1.0, 1.0, -1.0, -1.0]) + np.array([1.5 * U, U, -1.5 * U, -U])
+        sub = np.full(2, 2.0 ** -1070) * 2.0 ** -3  # flush to zero would give 0
+        sub *= np.array([1.0, 4.0])  # and DAZ a 0 again
+    return bool(np.array_equal(rn, [1.0 + 2 * U, 1.0, -1.0 - 2 * U, -1.0])
+                and np.array_equal(sub, [2.0 ** -1073, 2.0 ** -1071]))
 
 
 def krawczyk(system: System, x: np.ndarray, eps: float, chunk: int = CHUNK,
-             threads: bool = True) -> np.ndarray:
+             threads: bool = False) -> np.ndarray:
     """Rows of ``x`` (K, n) proven to hold the unique root of ``system`` in their box (K,).
 
     The box of row k is [x_k - r_k, x_k + r_k], r = ``eps * system.variable_scale(x)``.
     Rows with a NaN/inf, or where the test fails, come out False; nothing raises.
+    ``threads`` runs the chunks on a thread pool (no faster on the 2-core machines measured).
     """
     x = np.asarray(x, dtype=float)
     K, n = x.shape
@@ -121,7 +154,8 @@ def krawczyk(system: System, x: np.ndarray, eps: float, chunk: int = CHUNK,
 
     def run(rows: slice) -> None:
         with np.errstate(all="ignore"):  # errstate is thread-local
-            out[rows] = _test(*parts(system, rows, x[rows], r[rows]), r[rows])
+            R = _batch_last(r[rows])
+            out[rows] = _test(parts(system, rows, _batch_last(x[rows]), R), R)
 
     chunks = [slice(i, min(i + chunk, K)) for i in range(0, K, chunk)]
     if threads and len(chunks) > 1:
@@ -132,7 +166,38 @@ def krawczyk(system: System, x: np.ndarray, eps: float, chunk: int = CHUNK,
     return out
 
 
-# -- the structured path (IK, DK) ------------------------------------------------------------
+def _batch_last(a: np.ndarray) -> np.ndarray:
+    """(k, ...) -> a contiguous (..., k) copy."""
+    return np.ascontiguousarray(np.moveaxis(a, 0, -1))
+
+
+# -- the structured path (IK, DK): F(x) and the nonzero blocks of J(X) ------------------------
+class _Block(NamedTuple):
+    """A nonzero block of J(X) at ``rows`` x ``cols`` (slices). ``q``: a Ball, or exact floats
+    (an array, or a scalar for the whole block); (N, k) on the block's diagonal if ``diag``,
+    else (rows, cols, k)."""
+    rows: slice
+    cols: slice
+    q: Ball | np.ndarray | float
+    diag: bool = False
+
+
+class _Parts(NamedTuple):
+    """One chunk's enclosures: F(x) in <fm, fr> (n, k); the nonzero ``blocks`` of J(X); for
+    the preconditioner, the midpoints ``cable`` = (b, c, e, f) (N, k) of d(r_h, r_v)/d(Fx, Fz),
+    the H columns ``Hh``, ``Hv`` of the r_h and r_v rows ((N, k) diagonals (IK: p = N) or
+    (N, p, k)), the equilibrium rows' H columns ``E0`` (ph, ph, k) (None: zero) and Fx
+    columns ``Nx`` (ph, N, k)."""
+    fm: np.ndarray
+    fr: np.ndarray
+    blocks: list[_Block]
+    cable: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+    Hh: np.ndarray
+    Hv: np.ndarray
+    E0: np.ndarray | None
+    Nx: np.ndarray
+
+
 def _structured_parts(system: System):
     """The evaluation of F(x), J(X) for IK/DK systems with N = pose_dim cables, else None."""
     if type(system) in (IKSystem, DKSystem) and system.N == system.ph + 1:
@@ -141,152 +206,121 @@ def _structured_parts(system: System):
 
 
 def _material(system, rows) -> tuple[Ball, Ball, Ball]:
-    """w, EA (k, N) as exact balls and M g (k,) enclosed. The per-cable copies of w and EA
-    are contiguous: numpy's loops are several times slower on a broadcast (k, 1) operand."""
-    N = system.N
-    return (Ball(np.repeat(system.w[rows], N, axis=1)), Ball(np.repeat(system.EA[rows], N, axis=1)),
-            Ball(system.M[rows]) * G)
+    """w, EA (k,) as exact balls and M g (k,) enclosed."""
+    return Ball(system.w[rows, 0]), Ball(system.EA[rows, 0]), Ball(system.M[rows]) * G
 
 
-def _cols(x, a, b):
-    """Contiguous copy of columns a:b (strided (k, N) views make numpy loop over N)."""
-    return np.ascontiguousarray(x[:, a:b])
-
-
-def _dot_exact(x: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """sum_i x_i n_ij for exact floats x (k, N), n (k, N, ph): midpoints and radii (k, ph),
-    gamma_N sum_i |x_i n_ij| (+ N <= 7 underflow errors of 2^-1075), any summation order."""
-    p = x[:, :, None] * n
-    m = p[:, 0].copy()
+def _dot_exact(x: np.ndarray, n: np.ndarray) -> Ball:
+    """sum_i x_i n_ji for exact floats x (N, k), n (ph, N, k): midpoints and radii (ph, k),
+    gamma_N sum_i |x_i n_ji| (+ N <= 7 underflow errors of 2^-1075), any summation order."""
+    p = x * n
     a = np.abs(p)
-    r = a[:, 0].copy()
-    for i in range(1, x.shape[1]):
+    m, r = p[:, 0].copy(), a[:, 0].copy()
+    for i in range(1, x.shape[0]):
         m += p[:, i]
         r += a[:, i]
-    r *= _gamma(x.shape[1] + 1) * (1.0 + 2.0 ** -40)
+    r *= _gamma(x.shape[0] + 1) * (1.0 + 2.0 ** -40)
     r += 2.0 ** -1071
-    return m, r
+    return Ball(m, r)
 
 
-def _ik_parts(system: IKSystem, rows, x, r, point: bool = True):
-    """F(x) at the point (``point``; else over the box) and the nonzero blocks of J(X) over
-    the box, for IK rows: see :func:`_test`."""
+def _residual_rows(rh: Ball, rv: Ball, eq_h: Ball, eq_v: Ball) -> tuple[np.ndarray, np.ndarray]:
+    """F's rows [r_h (N, k), r_v (N, k), sum_i Fx_i n_i (ph, k), sum_i Fz_i + M g (k,)]:
+    midpoints and radii (n, k)."""
+    balls = (rh, rv, eq_h, eq_v[None])
+    return (np.concatenate([b.m for b in balls]),
+            np.concatenate([np.broadcast_to(b.rad(), b.m.shape) for b in balls]))
+
+
+def _cable_blocks(N: int, p: int, jac) -> list[_Block]:
+    """The catenary blocks d(r_h, r_v)/d(Fx, Fz), (b, c), (e, f) (N, k) on diagonals."""
+    (b, c), (e, f) = jac
+    h, v, X, Z = slice(0, N), slice(N, 2 * N), slice(p, p + N), slice(p + N, p + 2 * N)
+    return [_Block(h, X, b, True), _Block(h, Z, c, True), _Block(v, X, e, True), _Block(v, Z, f, True)]
+
+
+def _ik_parts(system: IKSystem, rows, X, R, point: bool = True) -> _Parts:
+    """F(x) at the point (``point``; else over the box) and J(X) over the box for IK rows
+    ``rows``, X, R (n, k) batch-last."""
     N, ph = system.N, system.ph
     p = N
-    i = np.arange(N)
-    h, v = system.h[rows], system.v[rows]
-    nT = np.swapaxes(system.n[rows], 1, 2)  # (k, ph, N)
+    h, v = _batch_last(system.h[rows]), _batch_last(system.v[rows])
+    nT = _batch_last(np.swapaxes(system.n[rows], 1, 2))  # (ph, N, k)
     w, EA, MG = _material(system, rows)
-    L0, Fx, Fz = _cols(x, 0, N), _cols(x, N, 2 * N), _cols(x, 2 * N, 3 * N)
-    box = Ball(L0, _cols(r, 0, N)), Ball(Fx, _cols(r, N, 2 * N)), Ball(Fz, _cols(r, 2 * N, 3 * N))
+    L0, Fx, Fz = X[:N], X[N:2 * N], X[2 * N:]
+    box = Ball(L0, R[:N]), Ball(Fx, R[N:2 * N]), Ball(Fz, R[2 * N:])
     if point:
         rh, rv = cable.residual(Ball(L0), Ball(Fx), Ball(Fz), h, v, w, EA)
-        eq_m, eq_r = _dot_exact(Fx, system.n[rows])  # sum_i Fx_i n_i (k, ph)
-        eq_h = Ball(eq_m, eq_r)
+        eq_h, eq_v = _dot_exact(Fx, nT), Ball(Fz).sum(axis=0) + MG
     else:
         rh, rv = cable.residual(*box, h, v, w, EA)
-        eq_h = (box[1][:, None, :] * nT).sum(axis=2)
-    eq_v = (box[2] if not point else Ball(Fz)).sum(axis=1) + MG
-    fm = np.concatenate([rh.m, rv.m, eq_h.m, eq_v.m[:, None]], axis=1)
-    fr = np.concatenate([rh.rad(), rv.rad(), eq_h.rad(), eq_v.rad()[:, None]], axis=1)
+        eq_h, eq_v = (box[1] * nT).sum(axis=1), box[2].sum(axis=0) + MG
+    fm, fr = _residual_rows(rh, rv, eq_h, eq_v)
     (a, b, c), (d, e, f) = cable.jacobian(*box, w, EA)
-    entries = [(i, p + i, b), (i, p + N + i, c), (N + i, p + i, e), (N + i, p + N + i, f),
-               (i, i, a), (N + i, i, d),
-               ((2 * N + np.arange(ph))[:, None], (p + i)[None, :], nT),  # sum_i Fx_i n_i
-               (2 * N + ph, p + N + i, 1.0)]  # sum_i Fz_i + M g
-    return fm, fr, entries, ("ik", b.m, c.m, e.m, f.m, nT)
+    H, hr, vr = slice(0, N), slice(0, N), slice(N, 2 * N)
+    blocks = _cable_blocks(N, p, ((b, c), (e, f))) + [
+        _Block(hr, H, a, True), _Block(vr, H, d, True),
+        _Block(slice(2 * N, 2 * N + ph), slice(p, p + N), nT),  # sum_i Fx_i n_i
+        _Block(slice(2 * N + ph, 2 * N + ph + 1), slice(p + N, p + 2 * N), 1.0)]  # sum_i Fz_i + M g
+    return _Parts(fm, fr, blocks, (b.m, c.m, e.m, f.m), a.m, d.m, None, nT)
 
 
-def _dk_parts(system: DKSystem, rows, x, r, point: bool = True):
-    """F(x) at the point (``point``; else over the box) and the nonzero blocks of J(X) over
-    the box, for DK rows: see :func:`_test`."""
+def _dk_parts(system: DKSystem, rows, X, R, point: bool = True) -> _Parts:
+    """F(x) at the point (``point``; else over the box) and J(X) over the box for DK rows
+    ``rows``, X, R (n, k) batch-last."""
     N, ph = system.N, system.ph
     p = ph + 1
-    i = np.arange(N)
-    L0 = system.L0[rows]
+    k = X.shape[1]
+    L0 = _batch_last(system.L0[rows])
     w, EA, MG = _material(system, rows)
     Ah, Az = system.robot.horizontal_anchors, system.robot.anchors[:, 2]
-    pose, Fx, Fz = x[:, :p], _cols(x, p, p + N), _cols(x, p + N, p + 2 * N)
+    pose, Fx, Fz = X[:p], X[p:p + N], X[p + N:]
 
     def geometry(rad):
-        """h (k, N), n (k, ph, N), v (k, N) over the pose ball of radius ``rad`` (k, p) or the
-        point (None), by the formulas of :func:`solvers.systems.geometry`."""
-        diff = Ball(pose[:, :ph, None], None if rad is None else rad[:, :ph, None]) - Ah.T[None]
-        sq = diff * diff
-        hb = np.sqrt(sq.sum(axis=1) if ph > 1 else sq[:, 0])
-        vb = Ball(pose[:, ph:], None if rad is None else rad[:, ph:]) - Az[None]
-        return hb, diff / hb[:, None, :], vb
+        """h (N, k), n (ph, N, k), v (N, k) over the pose ball of radius ``rad`` (p, k) or
+        the point (None), by the formulas of :func:`solvers.systems.geometry`."""
+        diff = Ball(pose[:ph, None], None if rad is None else rad[:ph, None]) - Ah.T[:, :, None]
+        sq = diff[0] * diff[0]
+        for j in range(1, ph):
+            sq = sq + diff[j] * diff[j]
+        hb = np.sqrt(sq)
+        vb = Ball(pose[ph], None if rad is None else rad[ph]) - Az[:, None]
+        return hb, diff / hb, vb
 
-    fxb, fzb = Ball(Fx, _cols(r, p, p + N)), Ball(Fz, _cols(r, p + N, p + 2 * N))
-    h1, n1, v1 = geometry(r[:, :p])
+    fxb, fzb = Ball(Fx, R[p:p + N]), Ball(Fz, R[p + N:])
+    h1, n1, v1 = geometry(R[:p])
     if point:
         h0, n0, v0 = geometry(None)
         rh, rv = cable.residual(L0, Ball(Fx), Ball(Fz), h0, v0, w, EA)
-        eq_h = (n0 * Fx[:, None, :]).sum(axis=2)
-        eq_v = Ball(Fz).sum(axis=1) + MG
+        eq_h, eq_v = (n0 * Fx).sum(axis=1), Ball(Fz).sum(axis=0) + MG
     else:
         rh, rv = cable.residual(L0, fxb, fzb, h1, v1, w, EA)
-        eq_h = (n1 * fxb[:, None, :]).sum(axis=2)
-        eq_v = fzb.sum(axis=1) + MG
-    fm = np.concatenate([rh.m, rv.m, eq_h.m, eq_v.m[:, None]], axis=1)
-    fr = np.concatenate([rh.rad(), rv.rad(), eq_h.rad(), eq_v.rad()[:, None]], axis=1)
+        eq_h, eq_v = (n1 * fxb).sum(axis=1), fzb.sum(axis=0) + MG
+    fm, fr = _residual_rows(rh, rv, eq_h, eq_v)
     (_, b, c), (_, e, f) = cable.jacobian(L0, fxb, fzb, w, EA)
-    ks = np.arange(ph)
-    entries = [(i, p + i, b), (i, p + N + i, c), (N + i, p + i, e), (N + i, p + N + i, f),
-               (i[:, None], ks[None, :], Ball(-np.swapaxes(n1.m, 1, 2), np.swapaxes(n1.r, 1, 2))),  # -dh/dB_h
-               (N + i, ph, -1.0),  # -dv/dz
-               ((2 * N + ks)[:, None], (p + i)[None, :], n1),  # sum_i Fx_i n_i
-               (2 * N + ph, p + N + i, 1.0)]  # sum_i Fz_i + M g
+    eh = slice(2 * N, 2 * N + ph)
+    minus_n = Ball(-np.swapaxes(n1.m, 0, 1), np.swapaxes(n1.r, 0, 1))  # (N, ph, k)
+    blocks = _cable_blocks(N, p, ((b, c), (e, f))) + [
+        _Block(slice(0, N), slice(0, ph), minus_n),  # -dh/dB_h
+        _Block(slice(N, 2 * N), slice(ph, p), -1.0),  # -dv/dz
+        _Block(eh, slice(p, p + N), n1),  # sum_i Fx_i n_i
+        _Block(slice(2 * N + ph, 2 * N + ph + 1), slice(p + N, p + 2 * N), 1.0)]  # sum_i Fz_i + M g
+    Hh, Hv = np.zeros((N, p, k)), np.zeros((N, p, k))
+    Hh[:, :ph] = minus_n.m
+    Hv[:, ph] = -1.0
+    E0 = None
     if ph == 2:
         # d(sum_i Fx_i n_i)/dB_h = sum_i Fx_i/h_i (I - n_i n_i^T), I - n n^T = [[ny^2, -nx ny], [., nx^2]]
         t = fxb / h1
-        nx, ny = n1[:, 0], n1[:, 1]
-        xx, xy, yy = ((t * q).sum(axis=1) for q in (ny * ny, -(nx * ny), nx * nx))
-        entries += [(2 * N, 0, xx), (2 * N, 1, xy), (2 * N + 1, 0, xy), (2 * N + 1, 1, yy)]
+        nx, ny = n1[0], n1[1]
+        xx, xy, yy = ((t * q).sum(axis=0) for q in (ny * ny, -(nx * ny), nx * nx))
+        dn = Ball(np.stack([xx.m, xy.m, xy.m, yy.m]).reshape(2, 2, k),
+                  np.stack([xx.r, xy.r, xy.r, yy.r]).reshape(2, 2, k))
+        blocks.append(_Block(eh, slice(0, ph), dn))
+        E0 = dn.m
     # ph == 1: that derivative is Fx (1 - n^2)/h = 0 exactly, as n = +-1 wherever h = |x - A| > 0,
     # which the finite enclosure of n = diff/h proves on the whole box
-    return fm, fr, entries, ("dk", b.m, c.m, e.m, f.m, n1.m)
-
-
-def _inv_small(A: np.ndarray) -> np.ndarray:
-    """Approximate inverses of (k, m, m) float matrices, m = 2, 3, by the adjugate."""
-    if A.shape[-1] == 2:
-        a, b, c, d = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
-        adj = np.stack([d, -b, -c, a], axis=1).reshape(-1, 2, 2)
-        return adj / (a * d - b * c)[:, None, None]
-    i1, i2 = np.array([1, 2, 0]), np.array([2, 0, 1])
-    cof = A[:, i1[:, None], i1[None, :]] * A[:, i2[:, None], i2[None, :]] \
-        - A[:, i1[:, None], i2[None, :]] * A[:, i2[:, None], i1[None, :]]
-    det = A[:, 0, 0] * cof[:, 0, 0] + A[:, 0, 1] * cof[:, 0, 1] + A[:, 0, 2] * cof[:, 0, 2]
-    return np.swapaxes(cof, 1, 2) / det[:, None, None]
-
-
-def _matvec(A: np.ndarray, v: np.ndarray) -> np.ndarray:
-    return np.matmul(A, v[..., None])[..., 0]
-
-
-def _workspace(kind: str, k: int, n: int) -> tuple[np.ndarray, ...]:
-    """Per-thread (k, n, n) buffers Jm, Jr, Y, C reused across chunks (fresh multi-MB arrays
-    per chunk cost a page fault per 4 kB). Jm and Jr keep the zero pattern of ``kind``."""
-    spaces = _TLS.__dict__.setdefault("spaces", {})
-    ws = spaces.get(kind)
-    if ws is None or len(ws[0]) < k or ws[0].shape[1] != n:
-        cap = max(k, CHUNK)
-        ws = (np.zeros((cap, n, n)), np.zeros((cap, n, n)), np.empty((cap, n, n)), np.empty((cap, n, n)))
-        spaces[kind] = ws
-    return tuple(buf[:k] for buf in ws)
-
-
-def _fill(Jm: np.ndarray, Jr: np.ndarray, entries) -> None:
-    """Write the nonzero blocks (rows, cols, Ball or exact float) into Jm and Jr (which
-    must be zero where no block has a radius)."""
-    for rows, cols, q in entries:
-        if isinstance(q, Ball):
-            Jm[:, rows, cols] = q.m
-            if q.r is not None:
-                Jr[:, rows, cols] = q.r
-        else:
-            Jm[:, rows, cols] = q
+    return _Parts(fm, fr, blocks, (b.m, c.m, e.m, f.m), Hh, Hv, E0, n1.m)
 
 
 def enclosures(system: System, x: np.ndarray, r: np.ndarray, point: bool = False):
@@ -296,73 +330,308 @@ def enclosures(system: System, x: np.ndarray, r: np.ndarray, point: bool = False
     if parts is None:
         raise TypeError(f"no structured evaluation for {type(system).__name__}")
     with np.errstate(all="ignore"):
-        fm, fr, entries, _ = parts(system, slice(None), np.asarray(x, float), np.asarray(r, float), point)
-    K, n = fm.shape
+        X, R = (_batch_last(np.asarray(a, dtype=float)) for a in (x, r))
+        pt = parts(system, slice(None), X, R, point)
+    return (pt.fm.T, pt.fr.T), _dense(pt)
+
+
+def _dense(parts: _Parts, idx=slice(None)) -> tuple[np.ndarray, np.ndarray]:
+    """The dense Jm, Jr (K, n, n) of the rows ``idx`` of a chunk."""
+    n, K = parts.fm[:, idx].shape
     Jm, Jr = np.zeros((K, n, n)), np.zeros((K, n, n))
-    _fill(Jm, Jr, entries)
-    return (fm, fr), (Jm, Jr)
+    for blk in parts.blocks:
+        q = blk.q if isinstance(blk.q, Ball) else Ball(blk.q)
+        m, rad = q.m, np.broadcast_to(q.rad(), q.m.shape)
+        if m.ndim:
+            m, rad = np.moveaxis(m[..., idx], -1, 0), np.moveaxis(rad[..., idx], -1, 0)
+        if blk.diag:
+            at = (slice(None), *(np.arange(a.start, a.stop) for a in (blk.rows, blk.cols)))
+        else:
+            at = slice(None), blk.rows, blk.cols
+        Jm[at], Jr[at] = m, rad
+    return Jm, Jr
 
 
-def _test(fm, fr, entries, blocks, r) -> np.ndarray:
-    """The Krawczyk test |Y F(x)| + |I - Y J(X)| r < r (module docstring) for one chunk.
+# -- the structured test ---------------------------------------------------------------------
+class _Elimination(NamedTuple):
+    """The per-cable part of the block elimination: PQRS = (P, Q, R, S) (N, k), [P Q; R S] ~
+    [b c; e f]^-1, and Gx = -fl(P Hh + Q Hv), Gz = -fl(R Hh + S Hv) in Hh's layout."""
+    PQRS: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+    Gx: np.ndarray
+    Gz: np.ndarray
 
-    F(x) in <fm, fr> (k, n), rows [r_h (N), r_v (N), equilibrium (ph horizontal, 1 vertical)];
-    unknowns [head (IK: L0 (N), DK: pose (p)), Fx (N), Fz (N)]; ``entries``: the nonzero
-    blocks of J(X) as (rows, cols, Ball or exact float); ``blocks`` = (kind, b, c, e, f, nT):
-    the midpoints of d(r_h, r_v)/d(Fx, Fz) (k, N) and of the horizontal equilibrium rows in
-    the Fx columns (k, ph, N), for the approximate inverse.
+
+def _test(parts: _Parts, r: np.ndarray) -> np.ndarray:
+    """The Krawczyk test |Y F(x)| + |I - Y J(X)| r < r (module docstring) for one chunk, r (n, k).
 
     The block elimination is not pivoted: a nearly singular per-cable block (a taut,
     nearly inextensible cable) can make its Y inaccurate although J is well conditioned.
     Rows that fail with a large |I - Y Jm| r are tried again with Y from LAPACK.
     """
-    kind, b, c, e, f, nT = blocks
-    k, n = fm.shape
-    N = b.shape[1]
-    p = n - 2 * N
-    g = _gamma(n + 1)
-    Jm, Jr, Y, C = _workspace(kind, k, n)
-    _fill(Jm, Jr, entries)
-    _approx_inverse(Y, kind, Jm, b, c, e, f, nT, N, p)
-    # w = fr + g |fm| + (Jr + g |Jm|) r: all but the preconditioner's share
-    np.abs(Jm, out=C)
-    C *= g
-    C += Jr
-    w = _matvec(C, r)
-    w += fr
-    t = np.abs(fm)
-    t *= g
-    w += t
-    ok, c_share = _bound(Y, Jm, C, fm, w, r)
-    retry = ~ok & ~(c_share <= 1e-6)  # also a NaN: e.g. an exactly singular 2x2 block
+    k = r.shape[1]
+    T, c, factors, w_dense = _left_side(parts, r)
+    T *= SAFE
+    T += TINY
+    ok = np.all(T < r, axis=0)
+    if not max(max(a.max(), -a.min()) for a in factors) < BIG:  # also NaN
+        for a in factors:
+            ok &= np.max(np.abs(a).reshape(-1, k), axis=0) < BIG
+    c /= r
+    retry = ~ok & ~(np.max(c, axis=0) <= 1e-6)  # also a NaN: e.g. an exactly singular 2x2 block
     if retry.any():
         idx = np.flatnonzero(retry)
-        Yl = _lapack_inverse(Jm[idx])
-        ok[idx], _ = _bound(Yl, Jm[idx], np.empty_like(Yl), fm[idx], w[idx], r[idx])
+        Jm = _dense(parts, idx)[0]
+        ok[idx] = _dense_bound(_lapack_inverse(Jm), Jm, *(a[:, idx].T for a in (parts.fm, w_dense, r)))
     return ok
 
 
-def _bound(Y, Jm, C, fm, w, r) -> tuple[np.ndarray, np.ndarray]:
-    """T = |fl(Y fm)| + |fl(Y Jm - I)| r + |Y| w, the test T SAFE + TINY < r (k,), and the
-    largest share max_i (|fl(Y Jm - I)| r)_i / r_i of the preconditioner's inaccuracy.
-    Overwrites ``Y`` with |Y| and ``C`` (k, n, n)."""
-    k, n = fm.shape
-    T = np.abs(_matvec(Y, fm))  # |fl(Y fm)|
-    np.matmul(Y, Jm, out=C)
-    C.reshape(k, n * n)[:, ::n + 1] -= 1.0  # fl(Y Jm - I) (C is contiguous)
-    np.abs(C, out=C)
-    Cr = _matvec(C, r)  # |fl(I - Y Jm)| r
-    T += Cr
-    np.abs(Y, out=Y)
-    T += _matvec(Y, w)  # |Y| (fr + g |fm| + (Jr + g |Jm|) r)
+def _left_side(parts: _Parts, r: np.ndarray):
+    """T = |y| + c + Yt w + Ybar w2 (n, k) (module docstring; SAFE and TINY not applied), the
+    preconditioner's share c (n, k), the factors to check below BIG, and w + w2 >= fr +
+    g |fm| + (Jr + g |Jm|) r (n, k)."""
+    n, k = r.shape
+    p = len(parts.Nx) + 1
+    w, w2 = _radius_terms(parts, r, _gamma(n + p + 2), _gamma(p + 1))
+    elim = _eliminate(parts)
+    Yh = _head_rows(parts, elim)
+    T, c = _bound(parts, Yh, elim, w, w2, r)
+    w2 += w
+    return T, c, (Yh, elim.Gx, elim.Gz, *elim.PQRS, r, w), w2
+
+
+def _radius_terms(parts: _Parts, r: np.ndarray, g: float, gY: float) -> tuple[np.ndarray, np.ndarray]:
+    """w = fr + Jr r and w2 = g (|fm| + |Jm| r) + gY w (n, k), over the nonzero blocks of J."""
+    w = parts.fr.copy()
+    a = np.abs(parts.fm)
+    for blk in parts.blocks:
+        if isinstance(blk.q, Ball):
+            _add_product(a, blk, np.abs(blk.q.m), r)
+            if blk.q.r is not None:
+                _add_product(w, blk, blk.q.r, r)
+        else:
+            _add_product(a, blk, np.abs(blk.q), r)
+    a *= g
+    w2 = w * gY
+    w2 += a
+    return w, w2
+
+
+def _add_product(out: np.ndarray, blk: _Block, M, r: np.ndarray) -> None:
+    """out[blk.rows] += M r[blk.cols] for M the block's nonnegative entries (blk.q's layout)."""
+    rc = r[blk.cols]
+    if blk.diag:
+        out[blk.rows] += M * rc
+    elif np.ndim(M) == 0:
+        out[blk.rows] += M * rc.sum(axis=0)
+    else:
+        out[blk.rows] += np.sum(M * rc, axis=1)
+
+
+def _eliminate(parts: _Parts) -> _Elimination:
+    """PQRS by _cable_inverses and G from them: Gx, Gz are exactly the negated floats
+    fl(P Hh + Q Hv), fl(R Hh + S Hv), so that the H columns of Y's Fx and Fz rows cancel to
+    within gamma_2 |D| |Jm| whatever P, Q, R, S are (module docstring)."""
+    PQRS = _cable_inverses(*parts.cable)
+    P, Q, R, S = (a if parts.Hh.ndim == 2 else a[:, None] for a in PQRS)
+    Gx = P * parts.Hh
+    Gx += Q * parts.Hv
+    Gz = R * parts.Hh
+    Gz += S * parts.Hv
+    return _Elimination(PQRS, np.negative(Gx, out=Gx), np.negative(Gz, out=Gz))
+
+
+def _cable_inverses(b, c, e, f) -> tuple[np.ndarray, ...]:
+    """[P Q; R S] ~ [b c; e f]^-1 (N, k) by the adjugate (any floats keep the test rigorous)."""
+    idet = 1.0 / (b * f - c * e)
+    return f * idet, -c * idet, -e * idet, b * idet
+
+
+def _gmul(G: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """G v (N, k) for v (p, k), G (N, k) (diagonal, p = N) or (N, p, k)."""
+    return G * v if G.ndim == 2 else np.einsum("ilk,lk->ik", G, v)
+
+
+def _head_rows(parts: _Parts, elim: _Elimination) -> np.ndarray:
+    """Yh (p, n, k): the H rows of an approximate inverse of Jm by block elimination (any Yh
+    keeps the test rigorous; its accuracy only decides whether the test passes).
+
+    J z = g: per cable [b c; e f] (zx, zz) = (gh, gv) - (Hh, Hv) zH, i.e. (zx, zz) =
+    [P Q; R S] (gh, gv) + (Gx, Gz) zH; the equilibrium rows then give the Schur system
+    A zH = ge - Nx zx - Nz zz, A = E0 + Nx Gx + Nz Gz (p x p, by the adjugate; Nz = [0; 1^T]):
+    zH = W (ge + M (gh, gv)), W = A^-1, M = -[Nx P, Nx Q; R^T, S^T].
+    """
+    (P, Q, R, S), Gx, Gz = elim
+    Nx = parts.Nx
+    ph, N, k = Nx.shape
+    p = ph + 1
+    A = np.empty((p, p, k))
+    if Gx.ndim == 2:  # diagonal
+        np.multiply(Nx, Gx, out=A[:ph])
+        A[ph] = Gz
+    else:
+        np.einsum("jik,ilk->jlk", Nx, Gx, out=A[:ph])
+        np.sum(Gz, axis=0, out=A[ph])
+    if parts.E0 is not None:
+        A[:ph, :ph] += parts.E0
+    W = _inv_small(A)
+    M = np.empty((p, 2 * N, k))
+    np.multiply(Nx, -P, out=M[:ph, :N])
+    np.multiply(Nx, -Q, out=M[:ph, N:])
+    np.negative(R, out=M[ph, :N])
+    np.negative(S, out=M[ph, N:])
+    Yh = np.empty((p, p + 2 * N, k))
+    np.einsum("ijk,jlk->ilk", W, M, out=Yh[:, :2 * N])
+    Yh[:, 2 * N:] = W
+    return Yh
+
+
+def _inv_small(A: np.ndarray) -> np.ndarray:
+    """Approximate inverses of (m, m, k) float matrices, m = 2, 3, by the adjugate."""
+    if A.shape[0] == 2:
+        (a, b), (c, d) = A
+        return np.stack([d, -b, -c, a]).reshape(A.shape) / (a * d - b * c)
+    i1, i2 = np.array([1, 2, 0]), np.array([2, 0, 1])
+    cof = A[i1[:, None], i1] * A[i2[:, None], i2] - A[i1[:, None], i2] * A[i2[:, None], i1]
+    det = A[0, 0] * cof[0, 0] + A[0, 1] * cof[0, 1] + A[0, 2] * cof[0, 2]
+    return np.swapaxes(cof, 0, 1) / det
+
+
+def _product(Yh: np.ndarray, blocks: list[_Block]) -> np.ndarray:
+    """fl(Yh Jm) (p, n, k): entry (i, c) sums Yh[i, l] Jm[l, c] over the nonzero Jm[l, c] only.
+    (The blocks' column ranges are equal or disjoint: the first term of a range is stored.)"""
+    n = Yh.shape[1]
+    E = np.empty(Yh.shape)
+    fresh = [True] * n
+    for blk in blocks:
+        m = blk.q.m if isinstance(blk.q, Ball) else blk.q
+        Yr, out = Yh[:, blk.rows], E[:, blk.cols]
+        if blk.diag:
+            terms = [(Yr, m)]
+        elif np.ndim(m) == 0:  # +-1: exact products
+            terms = [(Yr.sum(axis=1, keepdims=True), m)]
+        else:
+            terms = [(Yr[:, j, None], m[j]) for j in range(len(m))]
+        for y, q in terms:
+            if fresh[blk.cols.start]:
+                np.multiply(y, q, out=out)
+                fresh[blk.cols] = [False] * (blk.cols.stop - blk.cols.start)
+            else:
+                out += y * q
+    for c in np.flatnonzero(fresh):
+        E[:, c] = 0.0
+    return E
+
+
+def _y_terms(Yh: np.ndarray, elim: _Elimination, w: np.ndarray, w2: np.ndarray) -> np.ndarray:
+    """Yt w + Ybar w2 (n, k), Yt the magnitudes of fl(Y) = [Yh; fl(Gx Yh + Dx); fl(Gz Yh + Dz)]."""
+    return (_y_terms_dense if elim.Gx.ndim == 3 else _y_terms_diagonal)(Yh, elim, w, w2)
+
+
+def _y_terms_dense(Yh: np.ndarray, elim: _Elimination, w: np.ndarray, w2: np.ndarray) -> np.ndarray:
+    """For Gx, Gz (N, p, k): fl(Gx Yh + Dx), fl(Gz Yh + Dz) formed ((p + 1)-term sums)."""
+    PQRS, Gx, Gz = elim
+    p, n, k = Yh.shape
+    N = (n - p) // 2
+    Y = np.einsum("ilk,lnk->ink", np.concatenate([Gx, Gz]), Yh)
+    flat = Y.reshape(2 * N * n, k)
+    for i, d in enumerate(PQRS):  # Dx = [diag P, diag Q, 0], Dz = [diag R, diag S, 0]
+        start = (i // 2) * N * n + (i % 2) * N
+        flat[start:start + N * (n + 1):n + 1] += d
+    A = np.abs(Yh)
+    out = _rows(np.abs(Gx), np.abs(Gz), _dot(A, w2), [np.abs(d) for d in PQRS], w2[:N], w2[N:2 * N])
+    out[:p] += _dot(A, w)
+    out[p:] += _dot(np.abs(Y, out=Y), w)
+    return out
+
+
+def _y_terms_diagonal(Yh: np.ndarray, elim: _Elimination, w: np.ndarray, w2: np.ndarray) -> np.ndarray:
+    """For diagonal Gx, Gz (N, k) (IK, p = N): Y's entry (Fx_i, c) is the single product
+    Gx_i Yh_ic, |Gx_i| |Yh_ic| exactly (there Yt = Ybar = |Y|), but in the cable's own columns
+    r_h_i, r_v_i, where P_i, Q_i add: only those are formed (likewise for Fz_i with R_i, S_i)."""
+    PQRS, Gx, Gz = elim
+    p, n, k = Yh.shape
+    own = slice(0, p * n, n + 1), slice(p, p * n, n + 1)  # Yh's entries (i, r_h_i), (i, r_v_i)
+    both = w + w2
+    A = np.abs(Yh)
+    Y_own = [Yh.reshape(p * n, k)[s] for s in own]
+    for s in own:
+        A.reshape(p * n, k)[s] = 0.0
+    rest = _dot(A, both)  # |Yh| (w + w2) over the other columns
+    out = np.empty((n, k))
+    out[:p] = rest
+    for y, b in zip(Y_own, (both[:p], both[p:2 * p])):
+        out[:p] += np.abs(y) * b
+    for G, D, o in ((Gx, PQRS[:2], out[p:2 * p]), (Gz, PQRS[2:], out[2 * p:])):
+        absG = np.abs(G)
+        np.multiply(absG, rest, out=o)
+        for y, d, wc, w2c in zip(Y_own, D, (w[:p], w[p:2 * p]), (w2[:p], w2[p:2 * p])):
+            t = G * y
+            t += d
+            np.abs(t, out=t)
+            t *= wc  # Yt
+            o += t
+            t = absG * np.abs(y)
+            t += np.abs(d)
+            t *= w2c  # Ybar
+            o += t
+    return out
+
+
+def _dot(A: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """A v for A (m, n, k), v (n, k): (m, k)."""
+    return np.einsum("ijk,jk->ik", A, v)
+
+
+def _rows(Gx, Gz, vH, coef, s, t) -> np.ndarray:
+    """[vH; Gx vH + coef[0] s + coef[1] t; Gz vH + coef[2] s + coef[3] t] (n, k) for vH (p, k),
+    s, t and the coefficients (N, k)."""
+    p, k = vH.shape
+    N = len(s)
+    out = np.empty((p + 2 * N, k))
+    out[:p] = vH
+    for G, a, b, o in ((Gx, coef[0], coef[1], out[p:p + N]), (Gz, coef[2], coef[3], out[p + N:])):
+        o[...] = _gmul(G, vH)
+        o += a * s
+        o += b * t
+    return out
+
+
+def _bound(parts: _Parts, Yh, elim: _Elimination, w, w2, r) -> tuple[np.ndarray, np.ndarray]:
+    """T = |y| + c + Yt w + Ybar w2 (n, k) and the preconditioner's share c (n, k) (module
+    docstring)."""
+    PQRS, Gx, Gz = elim
+    p, n, k = Yh.shape
+    N = (n - p) // 2
+    h, v, X, Z = slice(0, N), slice(N, 2 * N), slice(p, p + N), slice(p + N, n)
+    E = _product(Yh, parts.blocks)
+    E.reshape(p * n, k)[:(n + 1) * p:n + 1] -= 1.0  # fl(Yh Jm - [I 0 0])
+    b, c, e, f = parts.cable
+    P, Q, R, S = PQRS
+    beta = (P * b + Q * e - 1.0, P * c + Q * f, R * b + S * e, R * c + S * f - 1.0)
+    absG = np.abs(Gx), np.abs(Gz)
+    T = _rows(Gx, Gz, _dot(Yh, parts.fm), PQRS, parts.fm[h], parts.fm[v])
+    np.abs(T, out=T)
+    share = _rows(*absG, _dot(np.abs(E, out=E), r), [np.abs(a) for a in beta], r[X], r[Z])
+    T += share
+    T += _y_terms(Yh, elim, w, w2)
+    return T, share
+
+
+def _dense_bound(Y, Jm, fm, w, r) -> np.ndarray:
+    """The test for a dense float Y (m, n, n): |fl(Y fm)| + |fl(Y Jm - I)| r + |Y| w < r
+    (times SAFE, + TINY), fm, w, r (m, n)."""
+    m, n = fm.shape
+    C = Y @ Jm
+    C.reshape(m, n * n)[:, ::n + 1] -= 1.0
+    absY = np.abs(Y)
+    T = np.abs(_matvec(Y, fm)) + _matvec(np.abs(C), r) + _matvec(absY, w)
     T *= SAFE
     T += TINY
-    ok = np.all(T < r, axis=1)
-    big = max(np.max(Y), np.max(r))
-    if not big < BIG:  # also NaN
-        ok &= (np.max(Y.reshape(k, -1), axis=1) < BIG) & (np.max(r, axis=1) < BIG)
-    Cr /= r
-    return ok, np.max(Cr, axis=1)
+    return np.all(T < r, axis=1) & (np.max(absY.reshape(m, -1), axis=1) < BIG) & (np.max(r, axis=1) < BIG)
+
+
+def _matvec(A: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.matmul(A, v[..., None])[..., 0]
 
 
 def _lapack_inverse(A: np.ndarray) -> np.ndarray:
@@ -380,55 +649,6 @@ def _lapack_inverse(A: np.ndarray) -> np.ndarray:
                 pass
     Y[~good] = np.nan
     return Y
-
-
-def _approx_inverse(Y, kind, Jm, b, c, e, f, nT, N, p) -> None:
-    """Y ~ J(x)^-1 (k, n, n) by block elimination of the midpoint Jacobian ``Jm``, into ``Y``
-    (any Y keeps the test rigorous; its accuracy only decides whether the test passes).
-
-    J z = g: per cable [b c; e f] (zx, zz) = (gh, gv) - (Hh, Hv) zH, i.e. (zx, zz) =
-    [P Q; R S] (gh, gv) + (Gx, Gz) zH; the equilibrium rows then give the Schur system
-    A zH = ge - Mh gh - Mv gv, A = E0 + [nT; 0] Gx + [0; 1^T] Gz (p x p, by the adjugate):
-    zH = W (ge - [Mh Mv] (gh, gv)) with W = A^-1, Mh = [nT P; R^T], Mv = [nT Q; S^T].
-    """
-    k = len(Y)
-    ph = p - 1
-    n = p + 2 * N
-    i = np.arange(N)
-    idet = 1.0 / (b * f - c * e)
-    P, Q, R, S = f * idet, -c * idet, -e * idet, b * idet
-    A = np.empty((k, p, p))
-    if kind == "ik":  # Hh = diag(a), Hv = diag(d): G = diag(beta), diag(eta)
-        a, d = Jm[:, i, i], Jm[:, N + i, i]
-        be, et = -(P * a + Q * d), -(R * a + S * d)
-        A[:, :ph] = nT * be[:, None, :]
-        A[:, ph] = et
-    else:  # Hh_i = (-n_i, 0), Hv_i = (0, -1): G_i = (P n_i, Q), (R n_i, S), stored (k, N, p)
-        Gx, Gz = np.empty((k, N, p)), np.empty((k, N, p))
-        Gx[:, :, :ph] = np.swapaxes(nT, 1, 2) * P[..., None]
-        Gx[:, :, ph] = Q
-        Gz[:, :, :ph] = np.swapaxes(nT, 1, 2) * R[..., None]
-        Gz[:, :, ph] = S
-        A[:, :ph] = nT @ Gx + Jm[:, 2 * N:2 * N + ph, :p]
-        A[:, ph] = Gz.sum(axis=1)
-    W = _inv_small(A)
-    M = np.empty((k, p, 2 * N))  # -[Mh Mv]
-    M[:, :ph, :N] = nT * (-P)[:, None, :]
-    M[:, :ph, N:] = nT * (-Q)[:, None, :]
-    M[:, ph, :N] = -R
-    M[:, ph, N:] = -S
-    YH = np.empty((k, p, n))
-    np.matmul(W, M, out=YH[:, :, :2 * N])
-    YH[:, :, 2 * N:] = W
-    if kind == "ik":
-        Yx, Yz = be[:, :, None] * YH, et[:, :, None] * YH
-    else:
-        Yx, Yz = Gx @ YH, Gz @ YH
-    Yx[:, i, i] += P
-    Yx[:, i, N + i] += Q
-    Yz[:, i, i] += R
-    Yz[:, i, N + i] += S
-    np.concatenate([YH, Yx, Yz], axis=1, out=Y)
 
 
 # -- the dense path (any system) -----------------------------------------------------------

@@ -259,9 +259,8 @@ class Ball:
                 return _ball(c, _exact_rad(c))
             r = np.abs(am)
             r *= 2.0
-            r = r + ar
-            r *= ar
-            return _ball(c, _fin(r, c))
+            r = _inplace(np.add, r, ar)
+            return _ball(c, _fin(_inplace(np.multiply, r, ar), c))
         if isinstance(other, Ball):
             bm, br = other.m, other.r
         else:
@@ -270,16 +269,12 @@ class Ball:
         if ar is None and br is None:
             return _ball(c, _exact_rad(c))
         if br is None:  # |x b - a b| <= ra |b|
-            r = ar * np.abs(bm)
+            r = _inplace(np.multiply, np.abs(bm), ar)
         elif ar is None:
-            r = np.abs(am) * br
+            r = _inplace(np.multiply, np.abs(am), br)
         else:  # |x y - a b| <= ra (|b| + rb) + |a| rb
-            t = np.abs(bm)
-            t = t + br
-            r = ar * t
-            t = np.abs(am)
-            t = t * br
-            r = _iadd(r, t)
+            r = _inplace(np.multiply, _inplace(np.add, np.abs(bm), br), ar)
+            r = _inplace(np.add, r, _inplace(np.multiply, np.abs(am), br))
         return _ball(c, _fin(r, c))
 
     __rmul__ = __mul__
@@ -291,7 +286,8 @@ class Ball:
         c = self.m / bm
         if self.r is None:
             return _ball(c, _exact_rad(c))
-        return _ball(c, _fin(self.r / np.abs(bm), c))
+        r = np.abs(bm)
+        return _ball(c, _fin(_inplace(np.divide, r, self.r, reverse=True), c))
 
     def __rtruediv__(self, other) -> "Ball":
         if self.r is not None:
@@ -349,12 +345,18 @@ def _add_slices(a: np.ndarray) -> np.ndarray:
     return out
 
 
+def _inplace(op, r: np.ndarray, t, reverse: bool = False) -> np.ndarray:
+    """op(r, t) (``reverse``: op(t, r)), in place in ``r`` (a fresh array) when t broadcasts
+    to r's shape: numpy's fresh arrays cost as much as the operation on chunk-sized rows."""
+    try:
+        return op(t, r, out=r) if reverse else op(r, t, out=r)
+    except (TypeError, ValueError):  # a numpy scalar r, or t broadcasts beyond r's shape
+        return op(t, r) if reverse else op(r, t)
+
+
 def _iadd(r: np.ndarray, t: np.ndarray) -> np.ndarray:
     """r + t, in place in ``r`` (a fresh array) when t broadcasts to r's shape."""
-    if t.ndim <= r.ndim and r.shape[r.ndim - t.ndim:] == t.shape:
-        r += t
-        return r
-    return r + t
+    return _inplace(np.add, r, t)
 
 
 def _exact_rad(c: np.ndarray) -> np.ndarray:
@@ -366,15 +368,17 @@ def _exact_rad(c: np.ndarray) -> np.ndarray:
 
 
 def _sum_like(c, ar, br) -> Ball:
-    """Radius of a sum or difference ``c``: (ra + rb) PHI + fl(u|c|) PHI (no ETA needed)."""
+    """Radius of a sum or difference ``c``: (ra + rb + fl(u PHI |c|)) PHI (no ETA needed:
+    fl(u PHI |c|) >= u|c| bounds the midpoint's error, subnormal or not)."""
     t = np.abs(c)
     t *= _UPHI
     if ar is None and br is None:
         return _ball(c, t)
-    r = ar * PHI if br is None else (br * PHI if ar is None else ar + br)
-    if ar is not None and br is not None:
-        r *= PHI
-    return _ball(c, _iadd(r, t))
+    for a in (ar, br):
+        if a is not None:
+            t = _iadd(t, a)
+    t *= PHI
+    return _ball(c, t)
 
 
 def _fin(r: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -397,15 +401,15 @@ def _div(am, ar, b: Ball) -> Ball:
     contains 0) gives q = inf or NaN, hence an infinite or NaN radius."""
     c = am / b.m
     d = np.abs(b.m)
-    d = d - b.r
+    d = _inplace(np.subtract, d, b.r)
     np.maximum(d, 0.0, out=d)
     q = b.r / d
     q += U
-    t = np.abs(c)
-    t += ETA
-    r = q * t
+    r = np.abs(c)
+    r += ETA
+    r = _inplace(np.multiply, r, q)
     if ar is not None:
-        r = _iadd(r, ar / d) if np.ndim(ar) <= r.ndim else r + ar / d
+        r = _iadd(r, _inplace(np.divide, d, ar, reverse=True))  # ar / d
     r *= PHI
     r += ETA
     return _ball(c, r)
@@ -423,7 +427,7 @@ def _sqrt(a: Ball) -> Ball:
     np.maximum(t, 0.0, out=t)
     np.sqrt(t, out=t)
     t += c
-    return _ball(c, _fin(a.r / t, c))
+    return _ball(c, _fin(_inplace(np.divide, t, a.r, reverse=True), c))
 
 
 def _asinh(a: Ball) -> Ball:
@@ -434,11 +438,9 @@ def _asinh(a: Ball) -> Ball:
     e = np.abs(c)
     e *= 2 * ASINH_ULPS * U
     if a.r is not None:
-        t = np.abs(a.m)
-        t = t - a.r
+        t = _inplace(np.subtract, np.abs(a.m), a.r)
         np.maximum(t, 1.0, out=t)
-        t = a.r / t
-        e = _iadd(t, e)
+        e = _iadd(_inplace(np.divide, t, a.r, reverse=True), e)
     e *= PHI
     e += 4 * ETA
     return _ball(c, e)

@@ -81,23 +81,103 @@ def test_the_test_sees_the_jacobians_variation_over_wide_boxes(robot_name, probl
 
 @pytest.mark.parametrize("robot_name, problem", CASES)
 def test_a_bad_preconditioner_is_measured_not_trusted(robot_name, problem, monkeypatch):
-    """Y = 2 J^-1 makes I - Y J = -I: the operator does not contract, whatever Y F(x) is."""
+    """Doubled factors of Y make I - Y J far from 0: the operator does not contract, whatever
+    Y F(x) is."""
     import solvers.certify as certify
 
     system, x = _roots(robot_name, problem)
-    good, lapack = certify._approx_inverse, certify._lapack_inverse
+    head_rows, inverses, lapack = certify._head_rows, certify._cable_inverses, certify._lapack_inverse
+    for name, bad in (("_head_rows", lambda *a: 2.0 * head_rows(*a)),  # Y's rows of H doubled
+                      ("_cable_inverses", lambda *a: tuple(2.0 * q for q in inverses(*a)))):  # P, Q, R, S
+        with monkeypatch.context() as m:
+            m.setattr(certify, name, bad)
+            assert krawczyk(system, x, EPS).all()  # rescued by the LAPACK retry
+            m.setattr(certify, "_lapack_inverse", lambda A: 2.0 * lapack(A))
+            assert not krawczyk(system, x, EPS).any()
+    rng = np.random.default_rng(5)
 
-    def doubled(Y, *args):
-        good(Y, *args)
-        Y *= 2.0
+    def blur(a):  # off by up to 1e-10 relative, entrywise
+        return a * (1 + 1e-10 * rng.uniform(-1, 1, a.shape))
 
-    monkeypatch.setattr(certify, "_approx_inverse", doubled)
-    assert krawczyk(system, x, EPS).all()  # rescued by the LAPACK retry
-    monkeypatch.setattr(certify, "_lapack_inverse", lambda A: 2.0 * lapack(A))
-    assert not krawczyk(system, x, EPS).any()
-    monkeypatch.setattr(certify, "_approx_inverse", lambda Y, *args: (good(Y, *args), Y.__imul__(1 + 1e-6)))
+    monkeypatch.setattr(certify, "_head_rows", lambda *a: blur(head_rows(*a)))
+    monkeypatch.setattr(certify, "_cable_inverses", lambda *a: tuple(map(blur, inverses(*a))))
     monkeypatch.setattr(certify, "_lapack_inverse", lambda A: np.full(A.shape, np.nan))
     assert krawczyk(system, x, EPS).all()  # a slightly wrong Y is fine: it is measured
+
+
+def _dense_y(elim, Yh):
+    """The structured path's Y = [Yh; Gx Yh + Dx; Gz Yh + Dz] as dense floats (K, n, n)."""
+    PQRS, Gx, Gz = elim
+    p, n, K = Yh.shape
+    N = (n - p) // 2
+    G = np.concatenate([Gx, Gz])
+    if G.ndim == 2:  # diagonal blocks (IK)
+        G = np.concatenate([np.eye(N)] * 2)[:, :, None] * G[:, None]
+    Y = np.concatenate([Yh, np.einsum("ilk,lnk->ink", G, Yh)])
+    i = np.arange(N)
+    for j, q in enumerate(PQRS):  # P, Q, R, S at (Fx_i, r_h_i), (Fx_i, r_v_i), (Fz_i, r_h_i), (Fz_i, r_v_i)
+        Y[p + (j // 2) * N + i, (j % 2) * N + i] += q
+    return np.moveaxis(Y, -1, 0)
+
+
+def _dense_reference(system, x, eps):
+    """The left-hand side (K, n) of the Krawczyk test in its classical dense form, with numpy's
+    dense products, on the same enclosures and the same Y (as floats) as the structured path:
+    |fl(Y fm)| + |fl(Y Jm - I)| r + |Y| (fr + g |fm| + (Jr + g |Jm|) r); with r (K, n)."""
+    import solvers.certify as certify
+
+    r = eps * system.variable_scale(x)
+    (fm, fr), (Jm, Jr) = enclosures(system, x, r, point=True)
+    n = x.shape[1]
+    with np.errstate(all="ignore"):
+        parts = certify._structured_parts(system)(system, slice(None), x.T.copy(), r.T.copy())
+        elim = certify._eliminate(parts)
+        Y = _dense_y(elim, certify._head_rows(parts, elim))
+        g = (n + 2) * 2.0 ** -53
+        w = fr + g * np.abs(fm) + np.einsum("kij,kj->ki", Jr + g * np.abs(Jm), r)
+        C = Y @ Jm - np.eye(n)
+        return (np.abs(np.einsum("kij,kj->ki", Y, fm)) + np.einsum("kij,kj->ki", np.abs(C), r)
+                + np.einsum("kij,kj->ki", np.abs(Y), w)), r
+
+
+@pytest.mark.parametrize("robot_name, problem", CASES)
+def test_structured_products_agree_with_dense_ones(robot_name, problem):
+    """krawczyk's verdicts are those of dense references (the same Y with numpy's dense
+    products; the Interval path with LAPACK's Y, where the verdict is clear) on converged,
+    perturbed (1e-10 to 1e-3 relative) and too-small-box rows. Its left-hand side bounds the
+    dense one, and is the dense one up to rounding-level terms; fl(Yh Jm) over Jm's nonzero
+    blocks is numpy's dense product up to rounding."""
+    import solvers.certify as certify
+
+    system, x = _roots(robot_name, problem, 2500)
+    rng = np.random.default_rng(11)
+    rel = rng.choice([0.0, 1e-10, 1e-9, 3e-9, 3e-8, 1e-7, 1e-3], len(x))  # not eps: T / r ~ 1
+    xp = x * (1 + rel[:, None] * rng.choice([-1.0, 1.0], x.shape))
+    for xs, eps, clear in ((xp, EPS, (rel == 0) | (rel == 1e-3)), (x[:500], 1e-17, slice(None))):
+        sub = system.take(np.arange(len(xs)))
+        got = krawczyk(sub, xs, eps)
+        assert 0 < got.mean() < 1 if eps == EPS else not got.any()
+        assert np.array_equal(got[clear], certify._krawczyk_dense(sub, xs, eps)[clear])
+        T, r = _dense_reference(sub, xs, eps)
+        decided = np.abs(np.max(T / r, axis=1) - 1) > 1e-3
+        assert decided.mean() > 0.99
+        assert np.array_equal(got[decided], np.all(T < r, axis=1)[decided])
+        with np.errstate(all="ignore"):
+            parts = certify._structured_parts(sub)(sub, slice(None), xs.T.copy(), r.T.copy())
+            Ts = certify._left_side(parts, r.T.copy())[0].T
+            elim = certify._eliminate(parts)
+            Yh = certify._head_rows(parts, elim)
+        # above the dense bound, by at most 1e-4 of it (Y's rows of Fx and Fz as products of
+        # factors) and 1e-5 of the box (the preconditioner's share, rounding-level)
+        assert np.all(Ts >= T * (1 - 1e-12))
+        assert np.all(Ts <= T * (1 + 1e-4) + 1e-5 * r)
+        # fl(Yh Jm) from the blocks is the dense product, to within rounding; Yh Jm ~ [I 0 0]
+        Jm = enclosures(sub, xs, r, point=True)[1][0]
+        E, Ed = certify._product(Yh, parts.blocks), np.einsum("ijk,kjl->ilk", Yh, Jm)
+        assert np.all(np.abs(E - Ed) <= 2 * certify._gamma(x.shape[1]) * np.einsum("ijk,kjl->ilk", np.abs(Yh), np.abs(Jm)))
+        p = len(Yh)
+        assert np.max(np.abs(Ed[:, :p] - np.eye(p)[:, :, None])) < 1e-6
+        assert np.max(np.abs(Ed[:, p:])) < 1e-6
 
 
 def test_taut_inextensible_cables_are_certified(monkeypatch):
@@ -223,6 +303,23 @@ def test_ball_operations_enclose_the_exact_results(rel):
                 assert np.all(_inside(ref[finite], ball.m[finite], ball.rad()[finite])), k
                 if rel < 0.3:
                     assert finite.all(), k
+
+
+@needs_long_double
+def test_ball_operations_broadcast_problems_against_cables():
+    """(k,) balls and floats (per problem, like w, EA and M g) with (N, k) balls (per cable),
+    both ways round: the in-place radius arithmetic falls back to fresh arrays there."""
+    rng = np.random.default_rng(9)
+    a, b = _random_ball(rng, (3, 500)), _random_ball(rng, 500)
+    bp, e = _random_ball(rng, 500, positive=True, rel=0.1), _random_ball(rng, 500, exact=True)
+    fl = rng.uniform(-3, 3, 500)
+    for _ in range(4):
+        x, y, yp, ye = _sample(rng, a), _sample(rng, b), _sample(rng, bp), LD(1) * e.m
+        cases = [(a * b, x * y), (b * a, y * x), (a + b, x + y), (b - a, y - x), (a / bp, x / yp),
+                 (b / a, y / x), (e * a, ye * x), (a / e, x / ye), (e / a, ye / x), (a * fl, x * fl),
+                 (fl / a, fl / x), (np.sqrt(bp * a * a), np.sqrt(yp * x * x))]
+        for k, (ball, ref) in enumerate(cases):
+            assert ball.m.shape == (3, 500) and np.all(_inside(ref, ball.m, ball.rad())), k
 
 
 def test_ball_division_by_a_ball_around_zero_has_no_information():
