@@ -83,9 +83,7 @@ All bounds assume IEEE binary64 in round to nearest with gradual underflow;
 
 from __future__ import annotations
 
-import os
 import warnings
-from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import numpy as np
@@ -94,6 +92,7 @@ from . import cable
 from .interval import Ball, Interval, U
 from .robot import G
 from .systems import DKSystem, IKSystem, System
+from .threads import pool
 
 __all__ = ["krawczyk", "enclosures", "CHUNK"]
 
@@ -103,14 +102,6 @@ CHUNK = 4096
 SAFE = 1.0 + 2.0 ** -40
 TINY = 1e-200
 BIG = 1e50
-_POOL: ThreadPoolExecutor | None = None
-
-
-def _pool() -> ThreadPoolExecutor:
-    global _POOL
-    if _POOL is None:
-        _POOL = ThreadPoolExecutor(max_workers=min(4, os.cpu_count() or 1))
-    return _POOL
 
 
 def _gamma(n: int) -> float:
@@ -159,7 +150,7 @@ def krawczyk(system: System, x: np.ndarray, eps: float, chunk: int = CHUNK,
 
     chunks = [slice(i, min(i + chunk, K)) for i in range(0, K, chunk)]
     if threads and len(chunks) > 1:
-        list(_pool().map(run, chunks))
+        list(pool().map(run, chunks))
     else:
         for rows in chunks:
             run(rows)
@@ -446,9 +437,9 @@ def _cable_inverses(b, c, e, f) -> tuple[np.ndarray, ...]:
     return f * idet, -c * idet, -e * idet, b * idet
 
 
-def _gmul(G: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """G v (N, k) for v (p, k), G (N, k) (diagonal, p = N) or (N, p, k)."""
-    return G * v if G.ndim == 2 else np.einsum("ilk,lk->ik", G, v)
+def _gmul(Gc: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Gc v (N, k) for v (p, k), Gc = Gx or Gz: (N, k) (diagonal, p = N) or (N, p, k)."""
+    return Gc * v if Gc.ndim == 2 else np.einsum("ilk,lk->ik", Gc, v)
 
 
 def _head_rows(parts: _Parts, elim: _Elimination) -> np.ndarray:
@@ -561,11 +552,11 @@ def _y_terms_diagonal(Yh: np.ndarray, elim: _Elimination, w: np.ndarray, w2: np.
     out[:p] = rest
     for y, b in zip(Y_own, (both[:p], both[p:2 * p])):
         out[:p] += np.abs(y) * b
-    for G, D, o in ((Gx, PQRS[:2], out[p:2 * p]), (Gz, PQRS[2:], out[2 * p:])):
-        absG = np.abs(G)
+    for Gc, D, o in ((Gx, PQRS[:2], out[p:2 * p]), (Gz, PQRS[2:], out[2 * p:])):
+        absG = np.abs(Gc)
         np.multiply(absG, rest, out=o)
         for y, d, wc, w2c in zip(Y_own, D, (w[:p], w[p:2 * p]), (w2[:p], w2[p:2 * p])):
-            t = G * y
+            t = Gc * y
             t += d
             np.abs(t, out=t)
             t *= wc  # Yt
@@ -589,8 +580,8 @@ def _rows(Gx, Gz, vH, coef, s, t) -> np.ndarray:
     N = len(s)
     out = np.empty((p + 2 * N, k))
     out[:p] = vH
-    for G, a, b, o in ((Gx, coef[0], coef[1], out[p:p + N]), (Gz, coef[2], coef[3], out[p + N:])):
-        o[...] = _gmul(G, vH)
+    for Gc, a, b, o in ((Gx, coef[0], coef[1], out[p:p + N]), (Gz, coef[2], coef[3], out[p + N:])):
+        o[...] = _gmul(Gc, vH)
         o += a * s
         o += b * t
     return out

@@ -9,13 +9,12 @@ from __future__ import annotations
 import enum
 import math
 import operator
-import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
 from .systems import System
+from .threads import WORKERS, pool
 
 __all__ = ["NewtonOptions", "NewtonStatus", "NewtonResult", "newton"]
 
@@ -95,14 +94,6 @@ THREAD_ROWS = 10_000
 #: a chunk hands its rows still running to one merged batch once fewer than 1/DEFER of
 #: them are left (a step costs ~200 numpy calls, whatever the number of rows)
 DEFER = 16
-_POOL: ThreadPoolExecutor | None = None
-
-
-def _pool() -> ThreadPoolExecutor:
-    global _POOL
-    if _POOL is None:
-        _POOL = ThreadPoolExecutor(max_workers=min(4, os.cpu_count() or 1))
-    return _POOL
 
 
 def _indices(rows: np.ndarray | slice, K: int) -> np.ndarray:
@@ -190,7 +181,7 @@ def _newton_batched(kernel, out, options: NewtonOptions, chunk: int, threads: bo
     then run as one merged batch)."""
     x = out[0]
     K = len(x)
-    workers = _pool()._max_workers if threads else 1
+    workers = WORKERS if threads else 1
     if workers > 1 and K >= 2 * THREAD_ROWS:
         chunk = max(chunk, THREAD_ROWS)
     else:
@@ -231,7 +222,7 @@ def _newton_batched(kernel, out, options: NewtonOptions, chunk: int, threads: bo
 def _map(fn, items, threads: bool) -> list:
     items = list(items)
     if threads and len(items) > 1:
-        return list(_pool().map(fn, items))
+        return list(pool().map(fn, items))
     return [fn(item) for item in items]
 
 
@@ -322,7 +313,7 @@ def _newton_generic(system: System, out, options: NewtonOptions, chunk: int, thr
                      else active[i:i + chunk] for i in range(0, len(active), chunk)]
             final = it == options.max_iter
             if threads and len(parts) > 1:
-                keeps = list(_pool().map(lambda rows: iterate(rows, final), parts))
+                keeps = list(pool().map(lambda rows: iterate(rows, final), parts))
             else:
                 keeps = [iterate(rows, final) for rows in parts]
             active = np.concatenate([_indices(rows, K)[k] for rows, k in zip(parts, keeps)])

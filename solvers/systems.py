@@ -19,7 +19,6 @@ the forces, Newton on the full IK system from a guess that satisfies them (any c
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass
 
