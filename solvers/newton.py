@@ -1,7 +1,9 @@
 """Batched Newton iterations over K independent problems with per-problem masks.
 
-Only the problems still running are evaluated at each iteration (their sub-batch is taken
-with :meth:`System.take`), so the cost follows the number of unconverged rows.
+Only the problems still running are evaluated at each iteration, so the cost follows the
+number of unconverged rows: systems with a fused kernel (the IK of the 2-1 and 3-1 robots)
+compact their chunk's arrays as rows stop and solve single problems on Python floats; the
+others take the sub-batch of the running rows with :meth:`System.take`.
 """
 
 from __future__ import annotations
