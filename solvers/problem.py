@@ -40,7 +40,8 @@ def solution_names(robot: Robot) -> list[str]:
 
 def _split(robot: Robot, problem: str, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     X = np.asarray(X, dtype=float)
-    if X.ndim != 2 or X.shape[1] != len(input_names(robot, problem)):
+    n_in = (robot.pose_dim if problem == "ik" else robot.n_cables) + 1  # len(input_names(...))
+    if X.ndim != 2 or X.shape[1] != n_in or problem not in PROBLEMS:
         raise ValueError(f"{problem} inputs must be (K, {len(input_names(robot, problem))}): "
                          f"{input_names(robot, problem)}; got shape {X.shape}")
     return X[:, :-1], X[:, -1]

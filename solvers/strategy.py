@@ -144,11 +144,15 @@ class Strategy:
         strategy.check()
         return strategy
 
-    def dump(self) -> dict:
+    def newton_options(self) -> dict:
+        """The Newton settings as recorded with every result and in the YAML."""
         n = self.newton
+        return {"max_iter": n.max_iter, "tol": n.tol, "eps": n.eps, "admissible": n.admissible}
+
+    def dump(self) -> dict:
         return {
             "problem": self.problem, "robot": self.robot, "cable": self.cable, "d": self.d,
-            "newton": {"max_iter": n.max_iter, "tol": n.tol, "eps": n.eps, "admissible": n.admissible},
+            "newton": self.newton_options(),
             "sources": self.sources, "order": [g.dump() for g in self.order], "heldout": self.heldout,
         }
 
@@ -300,7 +304,7 @@ class Strategy:
             certified[solved] = krawczyk(rows(system, solved, K), x[solved], self.newton.eps)
             charge(solved, t0)
         return SolveResult(self.problem, robot, X, x, status, message, guess, calls, iters, certified,
-                           residual, time_us, options=self.dump()["newton"])
+                           residual, time_us, options=self.newton_options())
 
     def inputs(self, robot: Robot | None = None) -> list[str]:
         return input_names(self.make_robot() if robot is None else robot, self.problem)

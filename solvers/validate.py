@@ -32,7 +32,7 @@ def _first_message(checks: list[tuple[np.ndarray, str]]) -> tuple[np.ndarray, np
     for mask, text in checks:
         masks.append(mask)
         texts += [text] if isinstance(text, str) else text
-    masks = np.column_stack(masks)
+    masks = np.concatenate([m.reshape(len(m), -1) for m in masks], axis=1)
     bad = masks.any(axis=1)
     message = np.full(len(masks), "", dtype=object)
     if bad.any():
