@@ -188,10 +188,7 @@ def _newton_batched(kernel, out, options: NewtonOptions, chunk: int, threads: bo
         chunk = max(chunk, THREAD_ROWS)
     else:
         threads, workers = False, 1
-    parts = -(-K // max(1, chunk))
-    if workers > 1 and parts > 1:
-        parts = -(-parts // workers) * workers  # balanced over the workers
-    size = -(-K // parts)
+    size = _part_size(K, chunk, workers)
     slices = [slice(i, min(i + size, K)) for i in range(0, K, size)]
     defer = len(slices) > 1
 
@@ -207,10 +204,7 @@ def _newton_batched(kernel, out, options: NewtonOptions, chunk: int, threads: bo
         return
     U, D = (np.concatenate([state[i] for state in left], axis=1) for i in (0, 1))
     idx, its, last = (np.concatenate([state[i] for state in left]) for i in (2, 3, 4))
-    n = -(-len(idx) // size)
-    if workers > 1 and n > 1:
-        n = -(-n // workers) * workers
-    step = -(-len(idx) // n)
+    step = _part_size(len(idx), size, workers)
 
     def finish(i: int):
         with np.errstate(all="ignore"):
@@ -219,6 +213,15 @@ def _newton_batched(kernel, out, options: NewtonOptions, chunk: int, threads: bo
                          out, options, False)
 
     _map(finish, range(0, len(idx), step), threads)
+
+
+def _part_size(K: int, size: int, workers: int) -> int:
+    """Rows per part when K rows are cut into parts of at most ``size`` rows, their number
+    rounded up to a multiple of ``workers`` (balanced over the threads)."""
+    parts = -(-K // max(1, size))
+    if workers > 1 and parts > 1:
+        parts = -(-parts // workers) * workers
+    return -(-K // parts)
 
 
 def _map(fn, items, threads: bool) -> list:
@@ -314,8 +317,5 @@ def _newton_generic(system: System, out, options: NewtonOptions, chunk: int, thr
             parts = [slice(active[0] + i, active[0] + min(i + chunk, len(active))) if contiguous
                      else active[i:i + chunk] for i in range(0, len(active), chunk)]
             final = it == options.max_iter
-            if threads and len(parts) > 1:
-                keeps = list(pool().map(lambda rows: iterate(rows, final), parts))
-            else:
-                keeps = [iterate(rows, final) for rows in parts]
+            keeps = _map(lambda rows: iterate(rows, final), parts, threads)
             active = np.concatenate([_indices(rows, K)[k] for rows, k in zip(parts, keeps)])

@@ -258,7 +258,7 @@ class Strategy:
             t0 = time.perf_counter()
             every = len(todo) == K  # todo is arange(K)
             g = self.guess(spec, robot, X if every else X[todo])
-            res = newton(system if every else system.take(todo), g, self.newton)
+            res = newton(rows(system, todo, K), g, self.newton)
             ok = res.converged
             if every and ok.all():  # the common case, without fancy indexing
                 calls += 1
