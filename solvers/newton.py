@@ -3,7 +3,9 @@
 Only the problems still running are evaluated at each iteration, so the cost follows the
 number of unconverged rows: systems with a fused kernel (the IK of the 2-1 and 3-1 robots)
 compact their chunk's arrays as rows stop and solve single problems on Python floats; the
-others take the sub-batch of the running rows with :meth:`System.take`.
+others take the sub-batch of the running rows with :meth:`System.take`. By default Newton is
+*interior* (:class:`NewtonOptions`): iterates stay inside the sign bounds of the unknowns,
+where the non-physical roots are not.
 """
 
 from __future__ import annotations
@@ -55,16 +57,27 @@ class NewtonOptions:
     eps: relative step threshold (max over unknowns of |du| / scale); also the radius of
         the certified ball.
     admissible: count a converged non-physical root as a failure.
+    interior: None for plain Newton (the paper's); a fraction tau in (0, 1) for interior
+        Newton: the guess is first moved inside the admissible region of the unknowns
+        (:meth:`~solvers.systems.System.signs`: Fx_i > 0, L0_i > 0, B below the winches),
+        at least ``INTERIOR_MARGIN`` x its variable scale from each bound, and every step
+        is cut to at most tau of the way to that region's boundary (the fraction-to-the-
+        boundary rule of interior-point methods). Iterates then never cross to the mirrored,
+        non-physical roots (Fx < 0) that attract plain Newton; near an interior root the
+        full step is taken, so convergence stays quadratic.
     """
 
     max_iter: int = 30
     tol: float = 1e-11
     eps: float = 1e-8
     admissible: bool = True
+    interior: float | None = 0.5
 
     def __post_init__(self):
         if self.max_iter < 1 or not self.tol > 0 or not self.eps > 0:
             raise ValueError(f"invalid Newton options {self}")
+        if self.interior is not None and not 0 < self.interior < 1:
+            raise ValueError(f"Newton's interior fraction must be in (0, 1) or None, got {self.interior}")
 
 
 @dataclass
@@ -93,6 +106,8 @@ SCALAR_MAX = 2
 #: threads only for chunks of at least this many rows: numpy releases the GIL in each call,
 #: and handing it back and forth costs microseconds, more than smaller calls gain
 THREAD_ROWS = 10_000
+#: interior Newton's starting margin from each bound, relative to the unknown's variable scale
+INTERIOR_MARGIN = 1e-2
 #: a chunk hands its rows still running to one merged batch once fewer than 1/DEFER of
 #: them are left (a step costs ~200 numpy calls, whatever the number of rows)
 DEFER = 16
@@ -103,7 +118,7 @@ def _indices(rows: np.ndarray | slice, K: int) -> np.ndarray:
 
 
 def newton(system: System, x0: np.ndarray, options: NewtonOptions = NewtonOptions(),
-           chunk: int = CHUNK, threads: bool = True) -> NewtonResult:
+           chunk: int = CHUNK, threads: bool = False) -> NewtonResult:
     """Run Newton from ``x0`` (K, n) on every problem of ``system``.
 
     A problem converges when its scaled residual is below ``tol`` after a step below
@@ -111,16 +126,20 @@ def newton(system: System, x0: np.ndarray, options: NewtonOptions = NewtonOption
     non-finite, or (``admissible``) when the root is non-physical. Problems are independent:
     each runs exactly the same floating-point operations whatever the batch, its chunking
     and threading. Systems with a :meth:`~solvers.systems.System.newton_kernel` run their
-    chunks of ``chunk`` rows through all the iterations (on a thread pool when ``threads``)
+    chunks of ``chunk`` rows through all the iterations (on a thread pool when ``threads``:
+    off by default, as on the 2-core machines measured two threads were 1.4-1.8x slower than one)
     and single problems on Python floats; other systems iterate over the rows still running.
+    With ``options.interior`` (the default) every path runs interior Newton, with the same bits.
     """
     x = np.array(x0, dtype=float, copy=True)
     K = len(x)
+    kernel = system.newton_kernel()
+    if options.interior is not None and (kernel is None or K > SCALAR_MAX):
+        _move_inside(system, x)  # single problems of a kernel move inside on floats
     status = np.full(K, _MAX_ITER, dtype=np.int8)
     iterations = np.zeros(K, dtype=np.int32)
     residual = np.full(K, np.inf)
     out = (x, status, iterations, residual)
-    kernel = system.newton_kernel()
     if kernel is None:
         _newton_generic(system, out, options, chunk, threads)
     elif K <= SCALAR_MAX:
@@ -143,13 +162,17 @@ def _newton_one(kernel, j: int, out, options: NewtonOptions, u: list | None = No
     after ``it0`` steps, the last of size ``last``); a division by zero (where arrays give
     inf/NaN) sends it through the batch path instead, which computes the same."""
     x, status, iterations, residual = out
-    tol, eps, max_iter = options.tol, options.eps, options.max_iter
+    tol, eps, max_iter, interior = options.tol, options.eps, options.max_iter, options.interior
     isfinite = math.isfinite
     start, last0 = u, last
+    bounded = np.flatnonzero(kernel.system.signs()).tolist()
     try:
         data = kernel.data1(j)
         if u is None:
             u = x[j].tolist()
+            if interior is not None:
+                u = kernel.inside1(u, data, INTERIOR_MARGIN)
+                x[j] = u  # where the batch path would start after an ArithmeticError
         for it in range(it0, max_iter + 1):
             final = it == max_iter
             # after a step below eps, the residual alone (the same rn) usually ends it
@@ -166,6 +189,8 @@ def _newton_one(kernel, j: int, out, options: NewtonOptions, u: list | None = No
             if du is None:
                 rn, du, dstep = kernel.step1(u, data)
             last = dstep
+            if interior is not None:
+                du = _cut_step1(bounded, u, du, interior)
             u = list(map(operator.add, u, du))
     except ArithmeticError:
         rows = slice(j, j + 1)
@@ -238,12 +263,15 @@ def _newton_rows(kernel, U, D, idx, its, last, out, options: NewtonOptions, defe
     once fewer than 1/DEFER of them are left. With ``tail``, the last SCALAR_MAX rows
     finish on Python floats (a step on arrays costs ~100 us whatever the number of rows)."""
     x, status, iterations, residual = out
-    tol, eps, max_iter = options.tol, options.eps, options.max_iter
+    tol, eps, max_iter, interior = options.tol, options.eps, options.max_iter, options.interior
+    bounded = _bounded(kernel.system.signs())
     k0 = len(idx)
     while True:
         final = its == max_iter
         n_final = np.count_nonzero(final)
         rn, du, dstep = kernel.step(U, D, jacobian=n_final < len(idx))
+        if interior is not None and du is not None:
+            du *= _boundary_fraction(bounded, U, du, interior)
         finite = np.isfinite(rn)
         finite &= np.isfinite(U).all(axis=0)
         done = rn < tol
@@ -304,6 +332,8 @@ def _newton_generic(system: System, out, options: NewtonOptions, chunk: int, thr
         keep = finite & ~done
         if not final:
             last_step[rows] = np.max(np.abs(du) / sub.variable_scale(xa), axis=1)
+            if options.interior is not None:
+                du *= _boundary_fraction(_bounded(sub.signs()), xa.T, du.T, options.interior)[:, None]
             x[idx[keep]] = xa[keep] + du[keep]
             iterations[idx[keep]] += 1
         return keep
@@ -319,3 +349,46 @@ def _newton_generic(system: System, out, options: NewtonOptions, chunk: int, thr
             final = it == options.max_iter
             keeps = _map(lambda rows: iterate(rows, final), parts, threads)
             active = np.concatenate([_indices(rows, K)[k] for rows, k in zip(parts, keeps)])
+
+
+def _move_inside(system: System, x: np.ndarray) -> None:
+    """Move each bounded unknown of ``x`` (K, n), in place, at least INTERIOR_MARGIN x its
+    variable scale inside its bound (:meth:`System.signs`)."""
+    signs = system.signs()
+    bounded = np.flatnonzero(signs)
+    if len(bounded):
+        s = signs[bounded]
+        v = x[:, bounded] * s
+        floor = INTERIOR_MARGIN * system.variable_scale(x)[:, bounded]
+        if not (v >= floor).all():
+            x[:, bounded] = s * np.maximum(v, floor)
+
+
+def _bounded(signs: np.ndarray) -> slice | np.ndarray:
+    """Rows of the bounded unknowns of :meth:`System.signs`: a slice where they are contiguous."""
+    rows = np.flatnonzero(signs)
+    if len(rows) and rows[-1] - rows[0] + 1 == len(rows):
+        return slice(int(rows[0]), int(rows[-1]) + 1)
+    return rows
+
+
+def _boundary_fraction(bounded: slice | np.ndarray, u: np.ndarray, du: np.ndarray, tau: float) -> np.ndarray:
+    """Largest t <= 1 (k,) that keeps u + t du at most ``tau`` of the way from the interior
+    points u (n, k) to the bounds (zero) of the ``bounded`` rows along du (n, k).
+
+    A bounded unknown moves towards its bound at the rate -du/u > 0 whatever its sign, so
+    with m the largest rate, t = tau / m where m > tau.
+    """
+    if isinstance(bounded, np.ndarray) and not len(bounded):
+        return np.ones(u.shape[1])
+    m = np.divide(du[bounded], u[bounded]).min(axis=0)
+    np.negative(m, out=m)
+    return np.where(m > tau, tau / m, 1.0)
+
+
+def _cut_step1(bounded: list[int], u: list, du: list, tau: float) -> list:
+    """:func:`_boundary_fraction` applied to one problem's step (floats, the same operations)."""
+    if not bounded:
+        return du
+    m = -min([du[i] / u[i] for i in bounded])
+    return [d * (tau / m) for d in du] if m > tau else du

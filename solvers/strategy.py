@@ -147,7 +147,8 @@ class Strategy:
     def newton_options(self) -> dict:
         """The Newton settings as recorded with every result and in the YAML."""
         n = self.newton
-        return {"max_iter": n.max_iter, "tol": n.tol, "eps": n.eps, "admissible": n.admissible}
+        return {"max_iter": n.max_iter, "tol": n.tol, "eps": n.eps, "admissible": n.admissible,
+                "interior": n.interior}
 
     def dump(self) -> dict:
         return {

@@ -19,6 +19,7 @@ the forces, Newton on the full IK system from a guess that satisfies them (any c
 
 from __future__ import annotations
 
+import functools
 import re
 from dataclasses import dataclass
 
@@ -58,6 +59,14 @@ def geometry(robot: Robot, pose):
 
 def _mid_of(x):
     return x.mid() if isinstance(x, Interval) else x
+
+
+@functools.cache
+def _sign_bounds(signs: tuple[int, ...]) -> np.ndarray:
+    """``signs`` as a read-only array, shared by the systems of one shape."""
+    out = np.array(signs, dtype=float)
+    out.flags.writeable = False
+    return out
 
 
 def _col(x, K):
@@ -119,6 +128,11 @@ class System:
     def admissible(self, u: np.ndarray) -> np.ndarray:
         """Physical points: every L0_i > 0 and Fx_i > 0 (K,)."""
         raise NotImplementedError
+
+    def signs(self) -> np.ndarray:
+        """Sign bounds of the unknowns (n,): +1 must stay > 0, -1 must stay < 0, 0 free;
+        the region interior Newton keeps its iterates in (a necessary part of admissible)."""
+        return _sign_bounds((0,) * len(self.names()))
 
     def with_material(self, w, EA) -> "System":
         """The same problems with per-problem cable weight ``w`` (N/m) and stiffness ``EA`` (N)."""
@@ -248,6 +262,9 @@ class IKSystem(_CableSystem):
     def admissible(self, u):
         return (u[:, :2 * self.N] > 0).all(axis=1)  # the L0 and Fx columns
 
+    def signs(self):
+        return _sign_bounds((1,) * 2 * self.N + (0,) * self.N)  # L0, Fx > 0
+
 
 def _eliminate(r_h, r_v, a, b, c, d, e, f):
     """Per-cable elimination of the IK step: [b c; e f] (dFx, dFz) = -(r_h, r_v) - (a, d) dL0
@@ -368,6 +385,16 @@ class IKKernel:
         MG = float(s.M[j]) * G
         return (s.h[j].tolist(), s.v[j].tolist(), s.n[j].T.tolist(), s.rho[j].tolist(),
                 float(s.w[j, 0]), float(s.EA[j, 0]), MG, 1e-9 * (MG + 1.0))
+
+    def inside1(self, u: list, data: tuple, margin: float) -> list:
+        """u (3N floats) with each L0_i and Fx_i at least ``margin`` x its variable scale
+        (:meth:`IKSystem.variable_scale`) above zero: interior Newton's start on floats."""
+        N, fc = self.N, data[-1]
+        out = list(u)
+        for i in range(N):
+            out[i] = max(u[i], margin * (abs(u[i]) + 1e-12))
+            out[N + i] = max(u[N + i], margin * (abs(u[N + i]) + abs(u[2 * N + i]) + fc))
+        return out
 
     def step1(self, u: list, data: tuple, jacobian: bool = True):
         """:meth:`step` for one problem: u (3N floats) -> ``(rn, du, dstep)`` (floats; du a
@@ -603,6 +630,9 @@ class DKSystem(_CableSystem):
         taut_ok = self.max_tension(u) <= self.max_strain * self.EA[:, 0]
         return np.all(Fx > 0, axis=1) & (pose[:, -1] < 0) & taut_ok
 
+    def signs(self):
+        return _sign_bounds((0,) * self.ph + (-1,) + (1,) * self.N + (0,) * self.N)  # z < 0, Fx > 0
+
 
 class MassLimitSystem(System):
     """2-1 mass limit S_M at given poses: IK with M unknown and Fz_k = 0 for the sagging cable.
@@ -653,6 +683,9 @@ class MassLimitSystem(System):
 
     def admissible(self, u):
         return self._ik(u[:, 6]).admissible(u[:, :6]) & (u[:, 6] > 0)
+
+    def signs(self):
+        return _sign_bounds((1,) * 4 + (0,) * 2 + (1,))  # L0, Fx, M > 0
 
 
 _FORCE = re.compile(r"^(Fx|Fz)(\d+)$")

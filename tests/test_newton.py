@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from solvers import load_robot
-from solvers.guesses import rigid_ik
-from solvers.newton import NewtonStatus, newton
+from solvers.guesses import rigid_dk, rigid_ik
+from solvers.newton import NewtonOptions, NewtonStatus, newton
 from solvers.problem import make_system
 
 from helpers import random_masses, random_poses
@@ -26,13 +26,18 @@ def _generic(system, x0, **kw):
     return newton(system, x0, **kw)
 
 
+PLAIN, INTERIOR = NewtonOptions(interior=None), NewtonOptions(interior=0.5)
+both_newtons = pytest.mark.parametrize("options", [PLAIN, INTERIOR], ids=["plain", "interior"])
+
+
+@both_newtons
 @pytest.mark.parametrize("robot_name, n, chunk", [("cdpr21", 3000, 512), ("cdpr31", 3000, 512),
                                                   ("cdpr31", 24_000, 8192)])  # the last on threads
-def test_kernel_matches_the_generic_newton_path(robot_name, n, chunk):
+def test_kernel_matches_the_generic_newton_path(robot_name, n, chunk, options):
     system, x0 = _problems(robot_name, n)
     assert system.newton_kernel() is not None
-    fused = newton(system, x0, chunk=chunk)  # several chunks, deferred tails merged
-    plain = _generic(system.take(np.arange(len(x0))), x0)
+    fused = newton(system, x0, options, chunk=chunk, threads=True)  # several chunks, deferred tails merged
+    plain = _generic(system.take(np.arange(len(x0))), x0, options=options)
     assert (fused.status == NewtonStatus.CONVERGED).mean() > 0.5
     np.testing.assert_array_equal(fused.status, plain.status)
     np.testing.assert_array_equal(fused.iterations, plain.iterations)
@@ -44,12 +49,13 @@ def test_kernel_matches_the_generic_newton_path(robot_name, n, chunk):
     np.testing.assert_array_equal(fused.residual[ok], sub.scaled_residual(fused.x[ok]))
 
 
+@both_newtons
 @pytest.mark.parametrize("robot_name", ["cdpr21", "cdpr31"])
-def test_single_problems_on_floats_match_the_batch(robot_name):
+def test_single_problems_on_floats_match_the_batch(robot_name, options):
     system, x0 = _problems(robot_name, 60, seed=5)
-    batch = newton(system, x0)
+    batch = newton(system, x0, options)
     for j in range(len(x0)):
-        one = newton(system.take(np.array([j])), x0[j:j + 1])
+        one = newton(system.take(np.array([j])), x0[j:j + 1], options)
         assert one.status[0] == batch.status[j] and one.iterations[0] == batch.iterations[j]
         np.testing.assert_array_equal(one.x[0], batch.x[j])
 
@@ -63,3 +69,44 @@ def test_non_finite_start_fails_row_by_row():
         res = newton(system.take(rows), x0[rows])
         assert res.status[np.flatnonzero(rows == 2)[0]] == NewtonStatus.NONFINITE
         assert res.converged.sum() >= K - 2
+
+
+def test_interior_newton_keeps_to_the_admissible_region_and_finds_the_same_roots():
+    """3-1 DK from S_r over the physics-core workspace: plain Newton often crosses to Fx < 0
+    and converges to mirrored, non-physical roots; interior Newton never leaves Fx > 0, z < 0,
+    solves far more rows, and where both converge they agree (the root is unique)."""
+    robot = load_robot("cdpr31")
+    rng = np.random.default_rng(8)
+    pose, M = random_poses(robot, 2000, rng), random_masses(robot, 2000, rng)
+    ik = newton(make_system(robot, "ik", np.column_stack([pose, M])), rigid_ik(robot, pose, M))
+    ok = ik.converged
+    L0, pose, M = ik.x[ok, :3], pose[ok], M[ok]
+    system = make_system(robot, "dk", np.column_stack([L0, M]))
+    x0 = rigid_dk(robot, L0, M)
+    plain, inside = newton(system, x0, PLAIN), newton(system, x0, INTERIOR)
+    assert (plain.status == NewtonStatus.INADMISSIBLE).sum() > 0.1 * len(x0)
+    assert inside.converged.mean() > plain.converged.mean() + 0.2
+    assert not np.any(inside.status == NewtonStatus.INADMISSIBLE)
+    both = plain.converged & inside.converged
+    np.testing.assert_allclose(inside.x[both], plain.x[both], rtol=1e-8, atol=1e-8)
+    good = inside.converged
+    np.testing.assert_allclose(inside.x[good, :3], pose[good], rtol=1e-8, atol=1e-8)  # the IK's pose
+    assert system.take(np.flatnonzero(good)).scaled_residual(inside.x[good]).max() < 1e-9
+
+
+def test_interior_steps_stop_short_of_the_bounds():
+    """A step that would cross a bound is cut to tau of the way to it; others are kept."""
+    from solvers.newton import _boundary_fraction, _bounded, _cut_step1
+
+    signs = np.array([1.0, -1.0, 0.0])  # u_0 > 0, u_1 < 0, u_2 free
+    u = np.array([[2.0, 1.0], [-1.0, -1.0], [5.0, 5.0]])  # (n, k): two problems
+    du = np.array([[-4.0, 1.0], [0.5, 0.5], [-100.0, -100.0]])
+    assert _bounded(signs) == slice(0, 2) and list(_bounded(np.array([1.0, 0.0, -1.0]))) == [0, 2]
+    t = _boundary_fraction(_bounded(signs), u, du, 0.5)
+    # problem 0: u_0 would reach 2 - 4 = -2, cut to 2 - 4 t = 1 (half-way to 0); problem 1: u_1
+    # goes exactly half-way (-1 -> -0.5), allowed; the free u_2 never limits the step
+    np.testing.assert_array_equal(t, [0.25, 1.0])
+    for j in range(2):
+        one = _cut_step1([0, 1], u[:, j].tolist(), du[:, j].tolist(), 0.5)
+        np.testing.assert_array_equal(one, du[:, j] * t[j])
+    np.testing.assert_array_equal(_boundary_fraction(_bounded(np.zeros(3)), u, du, 0.5), [1.0, 1.0])

@@ -8,6 +8,7 @@ from solvers.cable import lowest_point
 from solvers.certify import krawczyk
 from solvers.interval import Interval
 from solvers.mass_limit import mass_at_pose, workspace_mass_limit
+from solvers.newton import NewtonOptions
 from solvers.problem import make_system
 from solvers.systems import IKSystem
 
@@ -42,17 +43,23 @@ def test_ik_dk_ik_round_trip(robot_name):
 
 
 def test_robust_fallback_solves_where_rigid_guess_fails():
-    """Tiny loads with long cables near the planes of the prism defeat Newton from S_r."""
+    """Tiny loads with long cables near the planes of the prism defeat plain Newton from S_r
+    (the fallback solves those rows); interior Newton from S_r solves them all."""
     robot = load_robot("cdpr31")
     rng = np.random.default_rng(11)
     pose = random_poses(robot, 3000, rng)
     M = np.full(3000, 0.01)
-    alone = solve_ik(robot, pose, M, fallback=False, certify=False)
-    full = solve_ik(robot, pose, M, certify=False)
-    assert (alone.status == "failed").sum() > 10
+    plain = NewtonOptions(interior=None)
+    alone = solve_ik(robot, pose, M, fallback=False, certify=False, newton=plain)
+    full = solve_ik(robot, pose, M, certify=False, newton=plain)
+    failed = alone.status == "failed"
+    assert failed.sum() > 10
     assert np.all(full.status == "ok")
-    assert set(full.guess[alone.status == "failed"]) == {"robust"}
-    assert np.all(full.newton_calls[alone.status == "failed"] > 1)
+    assert set(full.guess[failed]) == {"robust"}
+    assert np.all(full.newton_calls[failed] > 1)
+    interior = solve_ik(robot, pose, M, fallback=False, certify=False)
+    assert np.all(interior.status == "ok") and set(interior.guess) == {"S_r"}
+    np.testing.assert_allclose(interior.x, full.x, rtol=1e-8)  # the same (unique) roots
 
 
 def test_mirror_symmetry_of_the_2_1_robot():

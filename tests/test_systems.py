@@ -171,12 +171,16 @@ def test_newton_failure_paths(robot_name):
     mirrored = u[2].copy()
     mirrored[N:2 * N] *= -1  # Fx < 0: the sag term depends on |Fx| only
     x0[2] = mirrored
-    res = newton(sys.take(np.arange(3)), x0, NewtonOptions(max_iter=30))
+    res = newton(sys.take(np.arange(3)), x0, NewtonOptions(max_iter=30, interior=None))
     assert res.status[0] == NewtonStatus.CONVERGED
     assert res.status[1] == NewtonStatus.NONFINITE
     assert res.status[2] in (NewtonStatus.INADMISSIBLE, NewtonStatus.CONVERGED)
     if res.status[2] == NewtonStatus.CONVERGED:  # it found its way back to the physical root
         np.testing.assert_allclose(res.x[2], u[2], rtol=1e-8)
+    # interior Newton starts the mirrored guess inside and never leaves: no non-physical root
+    inside = newton(sys.take(np.arange(3)), x0, NewtonOptions(max_iter=30, interior=0.5))
+    assert inside.status[1] == NewtonStatus.NONFINITE
+    assert inside.status[2] != NewtonStatus.INADMISSIBLE and np.all(inside.x[2, :2 * N] > 0)
     far = newton(sys.take(np.arange(3)), u[:3] * 50.0, NewtonOptions(max_iter=2))
     assert np.all(far.status == NewtonStatus.MAX_ITER)
     assert np.all(far.iterations == 2)
