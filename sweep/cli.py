@@ -38,6 +38,11 @@ def _apply(obj, values: dict[str, str], group: str):
         if key not in fields:
             raise UsageError(f"--set {group}.{key}: unknown key; valid: {', '.join(sorted(fields))}")
         kind = type(getattr(obj, key))
+        if value.lower() in ("none", "null") and "None" in str(fields[key].type):
+            changes[key] = None
+            continue
+        if kind is type(None):  # a field that is None by default takes floats
+            kind = float
         try:
             changes[key] = value.lower() in ("1", "true", "yes") if kind is bool else kind(value)
         except ValueError:
@@ -241,7 +246,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--fallback", choices=["robust", "none"], default="robust")
     s.add_argument("--no-certify", action="store_true", help="skip the Krawczyk certificate")
     s.add_argument("--set", action="append", default=[], metavar="GROUP.KEY=VALUE",
-                   help="override newton.{max_iter,tol,eps,admissible} or continuation.*")
+                   help="override newton.{max_iter,tol,eps,admissible,interior} (interior=null: "
+                        "the paper's plain Newton) or continuation.*")
     s.set_defaults(func=_cmd_solve)
 
     m = sub.add_parser("mass-limit", help="2-1 mass limit at a pose or over the workspace")

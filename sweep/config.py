@@ -9,6 +9,7 @@ Optuna sweeper, the single architecture in ``arch``.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
@@ -75,14 +76,16 @@ class ArchConfig:
 
 @dataclass
 class NewtonConfig:
-    """Newton settings for scoring (the paper's failure threshold is max_iter)."""
+    """Newton settings for scoring (the paper's failure threshold is max_iter; ``interior``:
+    see :class:`~solvers.newton.NewtonOptions`, null for the paper's plain Newton)."""
 
     max_iter: int = NewtonOptions.max_iter
     tol: float = NewtonOptions.tol
     eps: float = NewtonOptions.eps
+    interior: Optional[float] = NewtonOptions.interior
 
     def options(self) -> NewtonOptions:
-        return NewtonOptions(max_iter=self.max_iter, tol=self.tol, eps=self.eps)
+        return NewtonOptions(max_iter=self.max_iter, tol=self.tol, eps=self.eps, interior=self.interior)
 
 
 @dataclass

@@ -39,7 +39,8 @@ Kinds (the named specs live in ``conf/dataset/<name>.yaml``):
 Columns of IK/DK rows: :func:`solvers.problem.solution_names` (``x, [y,] z, M, L0_i, Fx_i,
 Fz_i``), then per cable ``T_B_i, T_A_i`` (tensions at B and A, N) and ``low_i`` (altitude of
 cable i's lowest point minus z_B, m, <= 0), then ``sr_converged`` and ``sr_iterations``: Newton
-from S_r alone with the spec's settings. Mass-limit rows: ``d, x_min, M_l, x, z``.
+from S_r alone with the spec's settings (the paper's plain Newton). Mass-limit rows: ``d,
+x_min, M_l, x, z``.
 """
 
 from __future__ import annotations
@@ -204,7 +205,9 @@ class DatasetSpec:
         return load_robot(self.robot, self.cable, d=self.d)
 
     def newton_options(self) -> NewtonOptions:
-        return NewtonOptions(max_iter=self.max_iter, tol=self.tol, eps=self.eps)
+        """The paper's plain Newton with the spec's settings: the ``sr_*`` columns measure its
+        S_r claims (the labels are the unique roots whichever Newton finds them)."""
+        return NewtonOptions(max_iter=self.max_iter, tol=self.tol, eps=self.eps, interior=None)
 
     def resolved(self) -> "DatasetSpec":
         """Defaults filled from conf: d of 2-1 kinematics, the tension limit (rated load)."""

@@ -19,6 +19,25 @@ from solvers.robot import CONF_DIR
 __all__ = ["launch", "plan"]
 
 
+#: Hydra flags followed by a value (``--info`` only by one of its words)
+_FLAG_VALUES = {"--cfg", "-c", "--package", "-p", "--config-path", "-cp", "--config-name", "-cn",
+                "--config-dir", "-cd", "--experimental-rerun"}
+_INFO_WORDS = {"all", "config", "defaults", "defaults-tree", "plugins", "searchpath"}
+
+
+def _overrides_only(args: list[str]) -> list[str]:
+    """The config overrides of a command line: without Hydra's flags and their values."""
+    out, skip = [], False
+    for i, arg in enumerate(args):
+        if skip:
+            skip = False
+        elif arg.startswith("-"):
+            skip = arg in _FLAG_VALUES or (arg == "--info" and i + 1 < len(args) and args[i + 1] in _INFO_WORDS)
+        else:
+            out.append(arg)
+    return out
+
+
 def _compose(overrides: list[str]):
     """The config of a sweep command line with its Hydra node, without ``bundle`` and without
     the values being swept (``model.lr=0.003,-1`` cannot be composed: one job at a time)."""
@@ -29,7 +48,7 @@ def _compose(overrides: list[str]):
 
     register()
     parser = OverridesParser.create()
-    keep = [o for o in overrides if not o.startswith("-") and not o.startswith("bundle=")
+    keep = [o for o in _overrides_only(overrides) if not o.startswith("bundle=")
             and (o.startswith("hydra/sweeper=") or not o.startswith(("hydra/", "hydra.", "+hydra")))
             and not parser.parse_override(o).is_sweep_override()]
     with initialize_config_dir(config_dir=str(CONF_DIR)):
@@ -56,6 +75,10 @@ def plan(overrides: list[str], cfg=None) -> tuple[str, int, int, int]:
 def launch(overrides: list[str]) -> int:
     """Run ``cdpr sweep OVERRIDES``; returns an exit code."""
     multirun = any(o in ("-m", "--multirun") for o in overrides)
+    shown = [o for o in overrides if o in ("--cfg", "-c", "--info", "-i", "--shell-completion", "-sc")]
+    if multirun and shown:
+        print(f"cdpr sweep: error: {shown[0]} shows the config of one job; drop -m to use it", file=sys.stderr)
+        return 2
     args = list(overrides)
     cfg = _compose(overrides) if multirun else None
     if multirun and not _is_optuna(cfg):  # the experiment's defaults may select the sweeper

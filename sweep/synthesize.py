@@ -65,12 +65,21 @@ class SynthResult:
 
 
 def _sweep_specs(run_dir: Path) -> tuple[DatasetSpec, DatasetSpec, NewtonOptions]:
+    """The datasets and Newton settings shared by every finished job of the sweep."""
     store = JobStore(run_dir)
     keys = sorted(store.done_keys())
     if not keys:
         raise ValueError(f"{run_dir}: no finished jobs (run `cdpr sweep` first)")
-    config = json.loads((store.job_dir(keys[0]) / "config.json").read_text())
-    return DatasetSpec(**config["dataset"]), DatasetSpec(**config["verify"]), NewtonOptions(**config["newton"])
+    shared = ("dataset", "verify", "newton")
+    configs = [json.loads((store.job_dir(k) / "config.json").read_text()) for k in keys]
+    first = configs[0]
+    for key, config in zip(keys, configs):
+        differ = [g for g in shared if config.get(g) != first.get(g)]
+        if differ:
+            raise ValueError(f"{run_dir}: jobs {keys[0]} and {key} differ in {', '.join(differ)}: the outcomes "
+                             "of one synthesis must come from one setting; sweep under another name or remove "
+                             "the stale jobs")
+    return DatasetSpec(**first["dataset"]), DatasetSpec(**first["verify"]), NewtonOptions(**first["newton"])
 
 
 def _preset(run_dir: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:

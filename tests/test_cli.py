@@ -77,10 +77,33 @@ def test_wrong_robot_and_bad_set(tmp_path):
     (tmp_path / "in.csv").write_text("x,y,z,M\n10,5,-3,1\n")
     for extra, expect in ((["--robot", "cdpr99"], "unknown robot"),
                           (["--robot", "cdpr31", "--set", "newton.max_iterz=3"], "unknown key"),
-                          (["--robot", "cdpr31", "--set", "newton.max_iter=0"], "invalid Newton options")):
+                          (["--robot", "cdpr31", "--set", "newton.max_iter=0"], "invalid Newton options"),
+                          (["--robot", "cdpr31", "--set", "newton.interior=1.5"], "must be in (0, 1)"),
+                          (["--robot", "cdpr31", "--set", "newton.interior=wide"], "not a float")):
         proc = cdpr("solve", "ik", *extra, "--in", str(tmp_path / "in.csv"), "--out", str(tmp_path / "o.csv"),
                     check=False)
         assert proc.returncode == 2 and expect in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_plain_newton_from_the_command_line(tmp_path):
+    """``--set newton.interior=null`` runs the paper's plain Newton: from S_r alone it fails on
+    more 3-1 DK rows than the default interior Newton, and both find the same roots."""
+    robot = load_robot("cdpr31")
+    rng = np.random.default_rng(23)
+    pose, M = random_poses(robot, 300, rng), random_masses(robot, 300, rng)
+    pd.DataFrame({"x": pose[:, 0], "y": pose[:, 1], "z": pose[:, 2], "M": M}).to_csv(tmp_path / "in.csv", index=False)
+    cdpr("solve", "ik", "--robot", "cdpr31", "--in", str(tmp_path / "in.csv"), "--out", str(tmp_path / "ik.csv"))
+    pd.read_csv(tmp_path / "ik.csv")[["L0_1", "L0_2", "L0_3", "M"]].to_csv(tmp_path / "dk_in.csv", index=False)
+    out = {}
+    for name, extra in (("interior", []), ("plain", ["--set", "newton.interior=null"])):
+        cdpr("solve", "dk", "--robot", "cdpr31", "--in", str(tmp_path / "dk_in.csv"), "--out",
+             str(tmp_path / f"{name}.csv"), "--fallback", "none", *extra)
+        out[name] = pd.read_csv(tmp_path / f"{name}.csv")
+    ok = {k: (v["status"] == "ok").to_numpy() for k, v in out.items()}
+    assert ok["interior"].sum() > ok["plain"].sum() + 30
+    both = ok["interior"] & ok["plain"]
+    np.testing.assert_allclose(out["interior"].loc[both, ["x", "y", "z"]], pose[both], rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(out["plain"].loc[both, ["x", "y", "z"]], pose[both], rtol=1e-8, atol=1e-8)
 
 
 def test_mass_limit_json():
@@ -89,3 +112,12 @@ def test_mass_limit_json():
     assert at_pose["sagging_cable"] == 2
     limit = json.loads(cdpr("mass-limit", "--d", "10", "--xmin", "0.5", "--json").stdout)
     assert limit["M_l"] >= at_pose["M"] and set(limit) >= {"M_l", "x", "z"}
+
+
+def test_sweep_shows_its_config():
+    """``cdpr sweep --cfg job`` prints the composed config (Hydra's flags are not overrides);
+    with ``-m`` it is refused in one line."""
+    shown = cdpr("sweep", "experiment=paper_ik21_small", "--cfg", "job").stdout
+    assert "name: paper_ik21_small" in shown and "interior: null" in shown
+    proc = cdpr("sweep", "-m", "experiment=smoke", "--cfg", "job", check=False)
+    assert proc.returncode == 2 and "drop -m" in proc.stderr and "Traceback" not in proc.stderr

@@ -33,6 +33,7 @@ def test_strategy_yaml_reloads_and_matches_the_in_process_run(synthesized, tmp_p
     assert [g.name for g in loaded.order] == [g.name for g in res.strategy.order]
     assert "S_r" in [g.name for g in loaded.order]  # always tried, last when greedy did not pick it
     assert loaded.heldout["rows"] > 0 and "coverage" in loaded.heldout
+    assert loaded.newton == res.strategy.newton  # interior fraction included
     robot = load_robot("cdpr31")
     rng = np.random.default_rng(30)
     pose, M = random_poses(robot, 300, rng), random_masses(robot, 300, rng)
@@ -100,3 +101,22 @@ def test_training_curves_read_back_from_mcap(smoke_run):
     table = load(root / "smoke").set_index("model_id")
     last = curves.sort_values("epoch").groupby("model_id")["loss"].last()
     np.testing.assert_allclose(last.sort_index(), table.loc[last.index, "final_loss"].sort_index(), rtol=1e-9)
+
+
+def test_synthesis_refuses_a_sweep_folder_mixing_settings(smoke_run, tmp_path):
+    """Jobs of one sweep name run under different Newton settings (e.g. before and after a
+    change of default) cannot be mixed in one synthesis: a clear error, nothing written."""
+    import json
+
+    from sweep.synthesize import SynthOptions, synthesize
+
+    root, _ = smoke_run
+    copy = tmp_path / "run"
+    shutil.copytree(root / "smoke" / "jobs", copy / "jobs")
+    config_path = sorted((copy / "jobs").glob("*/config.json"))[-1]
+    config = json.loads(config_path.read_text())
+    config["newton"]["interior"] = None
+    config_path.write_text(json.dumps(config))
+    with pytest.raises(ValueError, match="differ in newton"):
+        synthesize(copy, SynthOptions(heldout_size=50), progress=False)
+    assert not (copy / "strategy.yaml").exists()

@@ -12,3 +12,6 @@ name: paper_dk21
 bundle_size: 2
 verify:
   size: 499
+# the paper's plain Newton (the default, interior Newton, is ours: solvers.newton.NewtonOptions)
+newton:
+  interior: null

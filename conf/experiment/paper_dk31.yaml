@@ -11,3 +11,6 @@ defaults:
 
 name: paper_dk31
 bundle_size: 3
+# the paper's plain Newton (the default, interior Newton, is ours: solvers.newton.NewtonOptions)
+newton:
+  interior: null

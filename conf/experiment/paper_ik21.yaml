@@ -13,3 +13,6 @@ name: paper_ik21
 bundle_size: 3
 verify:
   size: 2000
+# the paper's plain Newton (the default, interior Newton, is ours: solvers.newton.NewtonOptions)
+newton:
+  interior: null

@@ -10,3 +10,6 @@ defaults:
 
 name: paper_ik31
 bundle_size: 3
+# the paper's plain Newton (the default, interior Newton, is ours: solvers.newton.NewtonOptions)
+newton:
+  interior: null

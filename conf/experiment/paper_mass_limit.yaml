@@ -13,3 +13,6 @@ defaults:
 name: paper_mass_limit
 bundle_size: 25
 objective: mape_M_l
+# the paper's plain Newton (the default, interior Newton, is ours: solvers.newton.NewtonOptions)
+newton:
+  interior: null
