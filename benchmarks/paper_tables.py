@@ -30,14 +30,15 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from solvers.newton import NewtonOptions  # noqa: E402
 from sweep import studies  # noqa: E402
 from sweep.studies import PLAN, Study  # noqa: E402
 
 #: a random 3-1 IK set over the paper's training ranges (no near-plane share, M uniform 1-101 kg)
 PAPER_DOMAIN_IK31 = {"name": "paper_domain_ik31", "size": 20000, "seed": 2, "near_plane_share": 0.0,
                      "M_range": (1.0, 101.0), "M_log": False}
-STUDIES = ("fig2", "table1", "sr", "mass_limit", "ik21", "dk21", "ik31", "ik31_lowfilter", "dk31")
+#: a fresh 3-1 DK set of the paper's size for the strategy targets (seed: neither synthesis nor held-out)
+FRESH_DK31 = {"name": "fresh_dk31", "size": 20000, "seed": 2000}
+STUDIES = ("fig2", "table1", "sr", "mass_limit", "ik21", "dk21", "ik31", "ik31_lowfilter", "dk31", "interior")
 NOT_RUN = "not run"
 
 
@@ -163,6 +164,11 @@ class Doc:
         self.lines += [f"## {title}", ""] + self.run_header(key)
         return self.runs[key][0]
 
+    def open_study(self, key: str, title: str, fn) -> tuple[Path, Any, str] | None:
+        """:meth:`open_section`, then the study's analysis ``fn(run)`` (timed) and its source."""
+        run = self.open_section(key, title)
+        return None if run is None else (run, self.timed(key, fn, run), self.source(key))
+
     @staticmethod
     def train_meta(run: Path) -> dict:
         """meta.json of the run's training dataset."""
@@ -181,7 +187,7 @@ class Doc:
 
 
 def section_header(doc: Doc) -> None:
-    n = NewtonOptions()
+    n = studies.PAPER_NEWTON
     doc.lines += [
         "# The paper's studies rerun by cdpr-sweep",
         "",
@@ -200,7 +206,8 @@ def section_header(doc: Doc) -> None:
         "**Our settings** (recorded with every result): Newton max_iter = "
         f"{n.max_iter} (a *failure* is no convergence within it, or a non-physical root: L0 <= 0, Fx <= 0, "
         f"or for the DK B above the winches or a strain over 5 %), scaled residual tol = {n.tol:g}, relative "
-        f"step eps = {n.eps:g}. The paper gives no threshold. Cables: Dyneema 4 mm, E = 100 GPa, mu = 0.079 kg/m "
+        f"step eps = {n.eps:g}. The paper gives no threshold. Every study uses the paper's plain Newton; "
+        "cdpr-sweep's default, interior Newton, is compared in its own section (*Interior Newton*). Cables: Dyneema 4 mm, E = 100 GPa, mu = 0.079 kg/m "
         "(the paper's); nylon 5 mm, E = 2.7 GPa, mu = 0.02238 kg/m (the paper gives no linear density: "
         "polyamide 1140 kg/m^3 x the section). g = 9.81 m/s^2. Ground truth: S_r + Newton, then the "
         "continuation solver (paper section IV) where that fails. Sampling differs from the paper's where "
@@ -350,11 +357,10 @@ def section_sr(doc: Doc) -> dict:
 
 
 def section_mass_limit(doc: Doc) -> None:
-    run = doc.open_section("mass_limit", "2-1 mass limit M_l(d, x_min) (V.A.2)")
-    if run is None:
+    opened = doc.open_study("mass_limit", "2-1 mass limit M_l(d, x_min) (V.A.2)", studies.mass_limit_study)
+    if opened is None:
         return
-    r = doc.timed("mass_limit", studies.mass_limit_study, run)
-    src = doc.source("mass_limit")
+    run, r, src = opened
     best, sp, ce = r["best"], r["paper_2_softplus"], r["paper_5_celu"]
     train = studies._run_config(run)["dataset"]
     meta = doc.train_meta(run)
@@ -449,11 +455,10 @@ def _coverage(doc: Doc, s: dict, key: str) -> Path:
 
 
 def section_dk21(doc: Doc) -> None:
-    run = doc.open_section("dk21", "2-1 DK (V.B)")
-    if run is None:
+    opened = doc.open_study("dk21", "2-1 DK (V.B)", studies.dk21_iterations)
+    if opened is None:
         return
-    r = doc.timed("dk21", studies.dk21_iterations, run)
-    src = doc.source("dk21")
+    run, r, src = opened
     meta = doc.train_meta(run)
     models = [m for m in r["models"] if "less" in m]
     best = min(models, key=lambda m: (m["nn_failures"], m["nn_mean_iter"] or 99))
@@ -644,15 +649,65 @@ def section_compute(doc: Doc) -> None:
         rows.append([s.key, f"`{run.name}`" if run else NOT_RUN, scale["size"] if scale else "",
                      "; ".join(scale["what"]) if scale and scale["what"] else ("" if run else ""),
                      doc.sweep_time(s.key), f"{f(doc.analysis_s.get(s.key, 0.0))} s"])
-    for key in ("fig2", "table1", "sr"):
+    for key in ("fig2", "table1", "sr", "interior"):
         if key in doc.analysis_s:
             rows.append([key, "", "exact", "", "", f"{f(doc.analysis_s[key])} s"])
     total = sum(rec.get("total_s", 0) for rec in doc.timings.values())
     doc.lines += ["## Compute", "",
                   f"Sweep + synthesis wall time recorded here: {f(total / 60, 3)} min in all; the analyses of this "
-                  "page (DK of predicted lengths, latencies, Table I, Fig. 2, S_r sets) "
+                  "page (DK of predicted lengths, latencies, Table I, Fig. 2, S_r sets, interior Newton) "
                   f"{f(sum(doc.analysis_s.values()))} s.", ""]
     doc.lines += table(["study", "run", "size", "what was scaled down", "sweep + synth wall time", "analysis time"], rows)
+
+
+def _calls(x: dict) -> str:
+    return (f"{x['failures']:,} / {x['rows']:,} failures, {f(x['mean_newton_calls'])} calls "
+            f"(max {x['max_newton_calls']}), {f(x['mean_iterations'])} iterations, {f(x['time_us_per_solve'])} us/row")
+
+
+def section_interior(doc: Doc) -> None:
+    """Interior Newton (ours) against the paper's plain Newton: S_r alone, and every strategy."""
+    tau = studies.INTERIOR_NEWTON.interior
+    doc.lines += [
+        "## Interior Newton (ours, not in the paper)", "",
+        "Plain Newton, the paper's, crosses freely to Fx < 0, where the catenary's sag term (it depends on |Fx| "
+        "only) has mirrored, non-physical roots; that is where most of its failures end (the *non-physical root* "
+        "counts above). cdpr-sweep's default Newton keeps its iterates in the admissible region: the guess is moved "
+        "inside (Fx_i > 0, L0_i > 0, B below the winches; at least 1 % of each unknown's scale) and each step is cut "
+        f"to at most tau = {tau} of the way to that region's boundary (the fraction-to-the-boundary rule of interior-"
+        "point methods; `solvers.newton.NewtonOptions.interior`). Near a root inside the region the full step is "
+        "taken, so convergence stays quadratic, and the roots are the same (the tests compare them). The paper's "
+        "studies above use plain Newton (`newton.interior: null` in `conf/experiment/paper_*.yaml`); here the same "
+        "sets and strategies with interior Newton.", ""]
+    sr = getattr(doc, "sr", None)
+    if sr:
+        rows = []
+        for key, x in sr.items():
+            if "interior" not in x:
+                continue
+            i = x["interior"]
+            rows.append([f"`{key}`", f"{x['rows']:,}", f"{x['failures']:,} ({pct(x['failure_share'])})",
+                         f"{i['failures']:,} ({pct(i['failure_share'])})",
+                         "n/a" if not i["iterations"] else f"{i['iterations'][0]}-{i['iterations'][1]} (mean {f(i['mean_iter'])})"])
+        doc.lines += ["Newton from S_r alone (the sets of *Newton from S_r alone*):", ""]
+        doc.lines += table(["set", "rows", "plain Newton: failures", "interior Newton: failures", "interior: iterations"], rows)
+    rows = []
+    for key in ("ik21", "ik31", "ik31_lowfilter", "dk31"):
+        run, scale = doc.runs[key]
+        if run is None or not (run / "strategy.yaml").is_file():
+            continue
+        plain = doc.timed("interior", studies.strategy_check, run, None, studies.PAPER_NEWTON)
+        inside = doc.timed("interior", studies.strategy_check, run, None, studies.INTERIOR_NEWTON)
+        rows.append([key, f"held-out `{inside['dataset']}`", _calls(plain), _calls(inside), scale["size"]])
+        if key == "dk31":
+            fresh, plain = (doc.timed("interior", studies.strategy_check, run, "verify_dk31", newton, **FRESH_DK31)
+                            for newton in (studies.INTERIOR_NEWTON, studies.PAPER_NEWTON))
+            doc.used.add(fresh["dataset"])
+            rows.append([key, f"fresh `{fresh['dataset']}`", _calls(plain), _calls(fresh), scale["size"]])
+    if rows:
+        doc.lines += ["Each study's strategy (synthesized with plain Newton, order unchanged), without the fallback; "
+                      "times batched, one run each here:", ""]
+        doc.lines += table(["study", "set", "plain Newton (the paper's)", "interior Newton (ours)", "source"], rows)
 
 
 def section_open(doc: Doc) -> None:
@@ -663,9 +718,11 @@ def section_open(doc: Doc) -> None:
                   "- Fig. 2: 20.23 kg against the paper's 8.7 kg; it would take mu = 0.034 kg/m. Unresolved.",
                   "- Table I: no upper mass limit of S_r convergence with our Newton; the paper's Newton is not described.",
                   "- 2-1 DK from S_r: the paper's 'always converges for L0 <= 2d' does not hold on uniformly drawn "
-                  "lengths here (about half fail, nearly all with B near a winch's vertical and a cable sagging below "
-                  "B, mostly by converging to a non-physical root). Either the paper's lengths avoid that region or its "
-                  "S_r differs from the circles' intersection (`solvers.guesses.rigid_dk`); worth a look on the solver side.",
+                  "lengths here with plain Newton (about half fail, nearly all with B near a winch's vertical and a cable "
+                  "sagging below B, mostly by converging to a non-physical root). Either the paper's lengths avoid that "
+                  "region or its S_r differs from the circles' intersection (`solvers.guesses.rigid_dk`). Interior Newton "
+                  + (f"fails on {doc.sr['dk21_L0_2d']['interior']['failures']:,} of those "
+                     f"{doc.sr['dk21_L0_2d']['rows']:,} rows." if getattr(doc, "sr", None) else "is compared above."),
                   "- 2-1 IK: S_r alone never fails on our sets, so the NN strategy has nothing to rescue; the paper's ~60 % "
                   "(NN alone) and its need for 4 L0 combinations are not reproduced with our Newton.",
                   "- Strategies are synthesized on the 1000-row verification set; rows of the larger held-out sets that "
@@ -702,6 +759,8 @@ def main(argv: list[str] | None = None) -> int:
         section_ik31(doc)
     if doc.wanted("dk31"):
         section_dk31(doc)
+    if doc.wanted("interior"):
+        section_interior(doc)
     section_datasets(doc)
     section_compute(doc)
     section_open(doc)

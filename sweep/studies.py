@@ -40,10 +40,12 @@ from solvers.systems import IKSystem
 
 __all__ = ["Study", "PLAN", "run_sweeps", "find_run", "table1", "fig2", "fig2_plot", "table1_plot",
            "sr_statistics", "best_models", "mass_limit_study", "ik21_pose_error", "dk21_iterations",
-           "strategy_figures", "strategy_check", "TIMINGS"]
+           "strategy_figures", "strategy_check", "TIMINGS", "PAPER_NEWTON", "INTERIOR_NEWTON"]
 
 #: wall times of :func:`run_sweeps`, under the results root
 TIMINGS = "paper_timings.json"
+#: the paper's plain Newton (what its S_r and NN claims are about) and ours, interior Newton
+PAPER_NEWTON, INTERIOR_NEWTON = NewtonOptions(interior=None), NewtonOptions()
 
 
 @dataclass(frozen=True)
@@ -119,7 +121,7 @@ def find_run(root: str | Path, study: Study) -> Path | None:
 
 # -- Table I --------------------------------------------------------------------------------
 def table1(y_values=(10.0, 9.0, 5.0, 3.0, 1.0), x: float = 10.0, z: float = -20.0, M_min: float = 1e-5,
-           M_max: float = 1e5, per_decade: int = 40, options: NewtonOptions = NewtonOptions()) -> dict[str, Any]:
+           M_max: float = 1e5, per_decade: int = 40, options: NewtonOptions = PAPER_NEWTON) -> dict[str, Any]:
     """Masses for which Newton from S_r converges on the 3-1 IK at (x, y, z) (paper Table I).
 
     One batched Newton over every (y, M) of a log grid of M from ``M_min`` to ``M_max``. Per y:
@@ -273,10 +275,7 @@ def _sr_figures(frame, d: float | None = None) -> dict[str, Any]:
     cable dips below B (every ``low_i`` is 0), ``near_winch``: failures with B less than 1 m
     from a winch's vertical (2-1 sets)."""
     ok = frame["sr_converged"].to_numpy(dtype=bool)
-    it = frame["sr_iterations"].to_numpy()
-    out = {"rows": int(len(ok)), "failures": int((~ok).sum()), "failure_share": float(np.mean(~ok)),
-           "mean_iter": float(it[ok].mean()) if ok.any() else None,
-           "iterations": [int(it[ok].min()), int(it[ok].max())] if ok.any() else None}
+    out = _outcome(ok, frame["sr_iterations"].to_numpy())
     lows = [c for c in frame.columns if c.startswith("low_")]
     if lows:
         flat = (frame[lows].min(axis=1) >= -1e-9).to_numpy()
@@ -304,8 +303,25 @@ def _sr_roots(ds) -> dict[str, Any]:
     return {"any_root": int(conv.sum()), "nonphysical": int((conv & ~system.admissible(res.x)).sum())}
 
 
+def _sr_interior(ds) -> dict[str, Any]:
+    """Newton from S_r on a dataset with interior Newton (ours): failures and iterations."""
+    from solvers.problem import input_names, make_system, rigid_guess
+
+    robot, problem = ds.robot, ds.spec.problem
+    X = ds.frame[input_names(robot, problem)].to_numpy(dtype=float)
+    opts = dataclasses.replace(ds.spec.newton_options(), interior=INTERIOR_NEWTON.interior)
+    res = newton(make_system(robot, problem, X), rigid_guess(robot, problem, X), opts)
+    return _outcome(res.converged, res.iterations)
+
+
+def _outcome(ok: np.ndarray, it: np.ndarray) -> dict[str, Any]:
+    return {"rows": int(len(ok)), "failures": int((~ok).sum()), "failure_share": float(np.mean(~ok)),
+            "mean_iter": float(it[ok].mean()) if ok.any() else None,
+            "iterations": [int(it[ok].min()), int(it[ok].max())] if ok.any() else None}
+
+
 def ik21_above_limit(n: int = 2000, seed: int = 0, factor: float = 10.0,
-                     options: NewtonOptions = NewtonOptions()) -> dict[str, Any]:
+                     options: NewtonOptions = PAPER_NEWTON) -> dict[str, Any]:
     """Newton from S_r on the 2-1 IK (d = 10 m) with M between the pose's mass limit and
     ``factor`` times it (the paper, V.A.2: for M >= M_l it always converges)."""
     robot = load_robot("cdpr21", d=10.0)
@@ -316,11 +332,7 @@ def ik21_above_limit(n: int = 2000, seed: int = 0, factor: float = 10.0,
     pose, limit = pose[keep], limit[keep]
     M = limit * factor ** rng.random(len(limit))
     res = newton(IKSystem(robot, pose, M), rigid_ik(robot, pose, M), options)
-    ok = res.converged
-    return {"rows": int(len(M)), "failures": int((~ok).sum()), "failure_share": float(np.mean(~ok)),
-            "mean_iter": float(res.iterations[ok].mean()), "iterations": [int(res.iterations[ok].min()),
-                                                                          int(res.iterations[ok].max())],
-            "M_over_limit": [1.0, factor]}
+    return {**_outcome(res.converged, res.iterations), "M_over_limit": [1.0, factor]}
 
 
 def sr_statistics(root: str | Path = "results") -> dict[str, dict[str, Any]]:
@@ -328,7 +340,8 @@ def sr_statistics(root: str | Path = "results") -> dict[str, dict[str, Any]]:
     verification and training sets of every study, and on the paper's claimed domains:
     ``ik31_paper_domain`` (random poses as verify_ik31 but no near-plane share and M uniform
     in [1, 101] kg, the training grid's range), ``dk21_L0_2d`` (L0 <= 2d = 40 m),
-    ``ik21_above_limit`` (M above the pose's mass limit)."""
+    ``ik21_above_limit`` (M above the pose's mass limit). Each set's ``interior``: the same
+    with interior Newton (ours)."""
     sets = {
         "ik21_verify": ("verify_ik21", {"size": 2000}), "ik21_train": ("ik21", {}),
         "dk21_verify": ("verify_dk21", {"size": 499}), "dk21_train": ("dk21", {}),
@@ -342,8 +355,8 @@ def sr_statistics(root: str | Path = "results") -> dict[str, dict[str, Any]]:
     for key, (name, overrides) in sets.items():
         ds = _dataset(root, name, **overrides)
         d = ds.spec.d if ds.robot.planar else None
-        out[key] = {"dataset": ds.id, **_sr_figures(ds.frame, d), **_sr_roots(ds)}
-    out["ik21_above_limit"] = ik21_above_limit()
+        out[key] = {"dataset": ds.id, **_sr_figures(ds.frame, d), **_sr_roots(ds), "interior": _sr_interior(ds)}
+    out["ik21_above_limit"] = {**ik21_above_limit(), "interior": ik21_above_limit(options=INTERIOR_NEWTON)}
     return out
 
 
@@ -416,7 +429,7 @@ def mass_limit_study(run_dir: str | Path, latency_rows: int = 200) -> dict[str, 
     iters, exact = [], []
     for d, x, z, M_l in f[["d", "x", "z", "M_l"]].itertuples(index=False):
         r = robot.with_d(d)
-        res = mass_at_pose(r, [[x, z]], NewtonOptions())
+        res = mass_at_pose(r, [[x, z]], PAPER_NEWTON)
         iters.append(int(res.iterations[0]))
         exact.append(bool(res.converged[0]) and abs(res.M[0] - M_l) <= 1e-6 * M_l)
     guess_err = []
@@ -528,19 +541,27 @@ def strategy_figures(run_dir: str | Path, latency_rows: int = 300) -> dict[str, 
             "best_single": {"model_id": str(best["model_id"]), "newton_success": float(best["newton_success"])}}
 
 
-def strategy_check(run_dir: str | Path, dataset: str, **overrides) -> dict[str, Any] | None:
+def strategy_check(run_dir: str | Path, dataset: str | None, newton_options: NewtonOptions | None = None,
+                   **overrides) -> dict[str, Any] | None:
     """The run's strategy (no fallback) on another dataset: ``conf/dataset/<dataset>.yaml`` with
-    ``overrides`` (e.g. a paper-like domain), generated under the run's results root."""
+    ``overrides`` (e.g. a paper-like domain), generated under the run's results root (None:
+    its held-out set), with its own Newton settings or ``newton_options``."""
     from solvers.problem import input_names
     from solvers.strategy import Strategy
 
+    from .data import Dataset
     from .synthesize import heldout_check
 
     run_dir = Path(run_dir)
     if not (run_dir / "strategy.yaml").is_file():
         return None
     strategy = Strategy.load(run_dir / "strategy.yaml")
-    ds = _dataset(run_dir.parent, dataset, **overrides)
+    if newton_options is not None:
+        strategy.newton = newton_options
+    if dataset is None:
+        ds = Dataset.open(run_dir.parent / "datasets" / strategy.heldout["heldout_dataset"])
+    else:
+        ds = _dataset(run_dir.parent, dataset, **overrides)
     X = ds.frame[input_names(strategy.make_robot(), strategy.problem)].to_numpy(dtype=float)
     return {"dataset": ds.id, **heldout_check(strategy, X)}
 

@@ -56,6 +56,9 @@ def test_paper_settings_in_full_configs():
     assert dk.model.width == 164 and sorted(dk.space.layers) == [4, 6] and dk.verify.size == 499
     assert dk.dataset.cable == "nylon5" and dk.dataset.d == 20.0
     assert _compose(["experiment=paper_ik31_lowfilter"]).dataset.lowest_point_margin == 1.0
+    for name in PAPER_EXPERIMENTS:  # the paper's plain Newton; the project's default elsewhere
+        assert _compose([f"experiment={name}"]).newton.interior is None
+    assert _compose(["experiment=demo"]).newton.interior == 0.5
 
 
 def test_table1_ranges_are_finite_and_ordered():
@@ -155,10 +158,13 @@ def test_tiny_paper_ik21_run_and_tables(tmp_path):
 
     out_md = tmp_path / "docs" / "paper.md"
     tables = _paper_tables()
-    assert tables.main(["--results", str(tmp_path), "--out", str(out_md), "--only", "fig2", "table1", "ik21"]) == 0
+    assert tables.main(["--results", str(tmp_path), "--out", str(out_md), "--only", "fig2", "table1", "ik21",
+                        "interior"]) == 0
     text = out_md.read_text()
-    for heading in ("## Fig. 2", "## Table I", "## 2-1 IK (V.A)", "## Compute", "## Commands"):
+    for heading in ("## Fig. 2", "## Table I", "## 2-1 IK (V.A)", "## Compute", "## Commands",
+                    "## Interior Newton"):
         assert heading in text
+    assert "| ik21 | held-out `verify_ik21-" in text  # its strategy, with plain and with interior Newton
     assert "small-size" in text and "model.epochs 3 (paper config: 1500)" in text  # scaled-down run detected
     assert "8.7 kg" in text and "not run" in text  # the other sweep studies are listed as not run
     for png in ("fig2_cables.png", "table1_convergence.png", "coverage_ik21.png"):
