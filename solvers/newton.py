@@ -118,7 +118,7 @@ def _indices(rows: np.ndarray | slice, K: int) -> np.ndarray:
 
 
 def newton(system: System, x0: np.ndarray, options: NewtonOptions = NewtonOptions(),
-           chunk: int = CHUNK, threads: bool = False) -> NewtonResult:
+           chunk: int = CHUNK, threads: bool | None = None) -> NewtonResult:
     """Run Newton from ``x0`` (K, n) on every problem of ``system``.
 
     A problem converges when its scaled residual is below ``tol`` after a step below
@@ -126,9 +126,10 @@ def newton(system: System, x0: np.ndarray, options: NewtonOptions = NewtonOption
     non-finite, or (``admissible``) when the root is non-physical. Problems are independent:
     each runs exactly the same floating-point operations whatever the batch, its chunking
     and threading. Systems with a :meth:`~solvers.systems.System.newton_kernel` run their
-    chunks of ``chunk`` rows through all the iterations (on a thread pool when ``threads``:
-    off by default, as on the 2-core machines measured two threads were 1.4-1.8x slower than one)
-    and single problems on Python floats; other systems iterate over the rows still running.
+    chunks of ``chunk`` rows through all the iterations and single problems on Python floats;
+    other systems iterate over the rows still running. ``threads`` runs chunks on the thread
+    pool; None: where it paid on the 2-core machines measured (the generic path, 1.15x
+    faster; not the kernel's, whose many small numpy calls made two threads 1.4-1.8x slower).
     With ``options.interior`` (the default) every path runs interior Newton, with the same bits.
     """
     x = np.array(x0, dtype=float, copy=True)
@@ -141,12 +142,12 @@ def newton(system: System, x0: np.ndarray, options: NewtonOptions = NewtonOption
     residual = np.full(K, np.inf)
     out = (x, status, iterations, residual)
     if kernel is None:
-        _newton_generic(system, out, options, chunk, threads)
+        _newton_generic(system, out, options, chunk, threads is not False)
     elif K <= SCALAR_MAX:
         for j in range(K):
             _newton_one(kernel, j, out, options)
     else:
-        _newton_batched(kernel, out, options, chunk, threads)
+        _newton_batched(kernel, out, options, chunk, bool(threads))
     if options.admissible:
         bad = status == _CONVERGED
         if bad.any():
