@@ -651,7 +651,8 @@ def section_compute(doc: Doc) -> None:
                      doc.sweep_time(s.key), f"{f(doc.analysis_s.get(s.key, 0.0))} s"])
     for key in ("fig2", "table1", "sr", "interior"):
         if key in doc.analysis_s:
-            rows.append([key, "", "exact", "", "", f"{f(doc.analysis_s[key])} s"])
+            size = "" if key == "interior" else "exact"  # interior: S_r sets and the runs' strategies
+            rows.append([key, "", size, "", "", f"{f(doc.analysis_s[key])} s"])
     total = sum(rec.get("total_s", 0) for rec in doc.timings.values())
     doc.lines += ["## Compute", "",
                   f"Sweep + synthesis wall time recorded here: {f(total / 60, 3)} min in all; the analyses of this "
