@@ -85,8 +85,10 @@ def track(
     ok = np.zeros(K, dtype=bool)
     boundary = np.zeros(K, dtype=bool)
     active = np.arange(K)
+    # plain Newton correctors: the predicted points follow the path, which may start at a
+    # slack leg (Fx = 0) or B below a winch, where interior Newton's start would move them
     corr = NewtonOptions(max_iter=options.corrector_iter, tol=newton_options.tol,
-                         eps=newton_options.eps, admissible=True)
+                         eps=newton_options.eps, admissible=True, interior=None)
     while len(active):
         ta, dta = t[active], dt[active]
         tn = np.minimum(ta + dta, 1.0)

@@ -7,13 +7,13 @@ import numpy as np
 from .linalg import solve_small
 from .robot import G, Robot
 
-__all__ = ["rigid_ik", "rigid_pose", "rigid_dk", "mix"]
+__all__ = ["rigid_forces", "rigid_ik", "rigid_pose", "rigid_dk", "mix"]
 
 #: depth (relative to the mean L0) of the DK rigid pose when the spheres do not intersect
 NO_INTERSECTION_DEPTH = 1e-3
 
 
-def _rigid_forces(robot: Robot, pose: np.ndarray, M) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def rigid_forces(robot: Robot, pose: np.ndarray, M) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Chords rho (K, N) and straight-leg forces Fx, Fz (K, N) at poses (K, pose_dim)."""
     ph = robot.pose_dim - 1
     vec = pose[:, None, :] - robot.pose_anchors[None]  # B - A_i (K, N, pose_dim)
@@ -36,7 +36,7 @@ def rigid_ik(robot: Robot, pose, M) -> np.ndarray:
     """
     pose = np.atleast_2d(np.asarray(pose, dtype=float))
     with np.errstate(all="ignore"):
-        rho, Fx, Fz = _rigid_forces(robot, pose, M)
+        rho, Fx, Fz = rigid_forces(robot, pose, M)
     return np.concatenate([rho, Fx, Fz], axis=1)
 
 
@@ -66,7 +66,7 @@ def rigid_dk(robot: Robot, L0, M) -> np.ndarray:
     """S_r for the DK: ``[pose, Fx_i, Fz_i]`` (K, pose_dim + 2N) at :func:`rigid_pose`."""
     pose, _ = rigid_pose(robot, L0)
     with np.errstate(all="ignore"):
-        _, Fx, Fz = _rigid_forces(robot, pose, M)
+        _, Fx, Fz = rigid_forces(robot, pose, M)
     return np.concatenate([pose, Fx, Fz], axis=1)
 
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .systems import System
+from .systems import System, boundary_fraction, bounded_rows
 from .threads import WORKERS, pool
 
 __all__ = ["NewtonOptions", "NewtonStatus", "NewtonResult", "newton"]
@@ -58,11 +58,12 @@ class NewtonOptions:
         the certified ball.
     admissible: count a converged non-physical root as a failure.
     interior: None for plain Newton (the paper's); a fraction tau in (0, 1) for interior
-        Newton: the guess is first moved inside the admissible region of the unknowns
-        (:meth:`~solvers.systems.System.signs`: Fx_i > 0, L0_i > 0, B below the winches),
-        at least ``INTERIOR_MARGIN`` x its variable scale from each bound, and every step
-        is cut to at most tau of the way to that region's boundary (the fraction-to-the-
-        boundary rule of interior-point methods). Iterates then never cross to the mirrored,
+        Newton: the guess is first moved inside a region that holds every admissible root
+        (:meth:`~solvers.systems.System.move_inside`: Fx_i > 0, L0_i > 0; for the DK also B
+        below the winches and between their verticals), ``INTERIOR_MARGIN`` from its
+        boundary, and every step is cut to at most tau of the way to that boundary
+        (:meth:`~solvers.systems.System.step_fraction`; the fraction-to-the-boundary rule of
+        interior-point methods). Iterates then never cross to the mirrored,
         non-physical roots (Fx < 0) that attract plain Newton; near an interior root the
         full step is taken, so convergence stays quadratic.
     """
@@ -136,7 +137,7 @@ def newton(system: System, x0: np.ndarray, options: NewtonOptions = NewtonOption
     K = len(x)
     kernel = system.newton_kernel()
     if options.interior is not None and (kernel is None or K > SCALAR_MAX):
-        _move_inside(system, x)  # single problems of a kernel move inside on floats
+        system.move_inside(x, INTERIOR_MARGIN)  # single problems of a kernel move inside on floats
     status = np.full(K, _MAX_ITER, dtype=np.int8)
     iterations = np.zeros(K, dtype=np.int32)
     residual = np.full(K, np.inf)
@@ -265,14 +266,14 @@ def _newton_rows(kernel, U, D, idx, its, last, out, options: NewtonOptions, defe
     finish on Python floats (a step on arrays costs ~100 us whatever the number of rows)."""
     x, status, iterations, residual = out
     tol, eps, max_iter, interior = options.tol, options.eps, options.max_iter, options.interior
-    bounded = _bounded(kernel.system.signs())
+    bounded = bounded_rows(kernel.system.signs())  # a kernel's region: its sign bounds
     k0 = len(idx)
     while True:
         final = its == max_iter
         n_final = np.count_nonzero(final)
         rn, du, dstep = kernel.step(U, D, jacobian=n_final < len(idx))
         if interior is not None and du is not None:
-            du *= _boundary_fraction(bounded, U, du, interior)
+            du *= boundary_fraction(bounded, U, du, interior)
         finite = np.isfinite(rn)
         finite &= np.isfinite(U).all(axis=0)
         done = rn < tol
@@ -334,7 +335,7 @@ def _newton_generic(system: System, out, options: NewtonOptions, chunk: int, thr
         if not final:
             last_step[rows] = np.max(np.abs(du) / sub.variable_scale(xa), axis=1)
             if options.interior is not None:
-                du *= _boundary_fraction(_bounded(sub.signs()), xa.T, du.T, options.interior)[:, None]
+                du *= sub.step_fraction(xa, du, options.interior)[:, None]
             x[idx[keep]] = xa[keep] + du[keep]
             iterations[idx[keep]] += 1
         return keep
@@ -352,43 +353,9 @@ def _newton_generic(system: System, out, options: NewtonOptions, chunk: int, thr
             active = np.concatenate([_indices(rows, K)[k] for rows, k in zip(parts, keeps)])
 
 
-def _move_inside(system: System, x: np.ndarray) -> None:
-    """Move each bounded unknown of ``x`` (K, n), in place, at least INTERIOR_MARGIN x its
-    variable scale inside its bound (:meth:`System.signs`)."""
-    signs = system.signs()
-    bounded = np.flatnonzero(signs)
-    if len(bounded):
-        s = signs[bounded]
-        v = x[:, bounded] * s
-        floor = INTERIOR_MARGIN * system.variable_scale(x)[:, bounded]
-        if not (v >= floor).all():
-            x[:, bounded] = s * np.maximum(v, floor)
-
-
-def _bounded(signs: np.ndarray) -> slice | np.ndarray:
-    """Rows of the bounded unknowns of :meth:`System.signs`: a slice where they are contiguous."""
-    rows = np.flatnonzero(signs)
-    if len(rows) and rows[-1] - rows[0] + 1 == len(rows):
-        return slice(int(rows[0]), int(rows[-1]) + 1)
-    return rows
-
-
-def _boundary_fraction(bounded: slice | np.ndarray, u: np.ndarray, du: np.ndarray, tau: float) -> np.ndarray:
-    """Largest t <= 1 (k,) that keeps u + t du at most ``tau`` of the way from the interior
-    points u (n, k) to the bounds (zero) of the ``bounded`` rows along du (n, k).
-
-    A bounded unknown moves towards its bound at the rate -du/u > 0 whatever its sign, so
-    with m the largest rate, t = tau / m where m > tau.
-    """
-    if isinstance(bounded, np.ndarray) and not len(bounded):
-        return np.ones(u.shape[1])
-    m = np.divide(du[bounded], u[bounded]).min(axis=0)
-    np.negative(m, out=m)
-    return np.where(m > tau, tau / m, 1.0)
-
-
 def _cut_step1(bounded: list[int], u: list, du: list, tau: float) -> list:
-    """:func:`_boundary_fraction` applied to one problem's step (floats, the same operations)."""
+    """:func:`~solvers.systems.boundary_fraction` applied to one problem's step (floats, the
+    same operations)."""
     if not bounded:
         return du
     m = -min([du[i] / u[i] for i in bounded])

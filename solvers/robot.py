@@ -71,13 +71,13 @@ class Robot:
 
     @cached_property
     def barycentric_map(self) -> tuple[np.ndarray, np.ndarray]:
-        """(P (2, 3), q (3,)): the barycentric coordinates of a horizontal point xy in the
-        anchor triangle (spatial robots) are xy @ P + q."""
+        """(P (ph, N), q (N,)): the barycentric coordinates of a horizontal point (ph =
+        pose_dim - 1 coordinates) in the anchor triangle (3-1) or segment (2-1) are xy @ P + q."""
         A = self.horizontal_anchors
-        T = np.stack([A[0] - A[2], A[1] - A[2]], axis=1)  # T (l1, l2) = xy - A3
+        T = (A[:-1] - A[-1]).T  # T (l_1, .., l_{N-1}) = xy - A_N
         Tinv = np.linalg.inv(T)
         P = np.column_stack([Tinv.T, -Tinv.T.sum(axis=1)])
-        q = np.array([0.0, 0.0, 1.0]) - A[2] @ P
+        q = np.eye(len(A))[-1] - A[-1] @ P
         return P, q
 
     @property

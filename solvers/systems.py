@@ -26,14 +26,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import cable
+from .guesses import rigid_forces
 from .interval import Interval
 from .linalg import cramer2, cramer3, solve_small
 from .robot import G, Robot
 
 #: default strain cap of admissible DK roots (tension / EA)
 MAX_STRAIN = 0.05
+#: interior Newton's DK start: the least barycentric coordinate of B in the winches' segment
+#: (2-1) or triangle (3-1); measured on the 2-1 and 3-1 DK sets: 0.01-0.05 all work
+POSE_MARGIN = 0.03
 
-__all__ = ["MAX_STRAIN", "System", "IKSystem", "DKSystem", "MassLimitSystem", "Formulation", "geometry"]
+__all__ = ["MAX_STRAIN", "System", "IKSystem", "DKSystem", "MassLimitSystem", "Formulation", "geometry",
+           "bounded_rows", "boundary_fraction"]
 
 
 def _zeros(like, shape):
@@ -67,6 +72,28 @@ def _sign_bounds(signs: tuple[int, ...]) -> np.ndarray:
     out = np.array(signs, dtype=float)
     out.flags.writeable = False
     return out
+
+
+def bounded_rows(signs: np.ndarray) -> slice | np.ndarray:
+    """Rows of the bounded unknowns of :meth:`System.signs`: a slice where they are contiguous."""
+    rows = np.flatnonzero(signs)
+    if len(rows) and rows[-1] - rows[0] + 1 == len(rows):
+        return slice(int(rows[0]), int(rows[-1]) + 1)
+    return rows
+
+
+def boundary_fraction(bounded: slice | np.ndarray, u: np.ndarray, du: np.ndarray, tau: float) -> np.ndarray:
+    """Largest t <= 1 (k,) that keeps u + t du at most ``tau`` of the way from the interior
+    points u (n, k) to the bounds (zero) of the ``bounded`` rows along du (n, k).
+
+    A bounded unknown moves towards its bound at the rate -du/u > 0 whatever its sign, so
+    with m the largest rate, t = tau / m where m > tau.
+    """
+    if isinstance(bounded, np.ndarray) and not len(bounded):
+        return np.ones(u.shape[1])
+    m = np.divide(du[bounded], u[bounded]).min(axis=0)
+    np.negative(m, out=m)
+    return np.where(m > tau, tau / m, 1.0)
 
 
 def _col(x, K):
@@ -130,9 +157,27 @@ class System:
         raise NotImplementedError
 
     def signs(self) -> np.ndarray:
-        """Sign bounds of the unknowns (n,): +1 must stay > 0, -1 must stay < 0, 0 free;
-        the region interior Newton keeps its iterates in (a necessary part of admissible)."""
+        """Sign bounds of the unknowns (n,): +1 must stay > 0, -1 must stay < 0, 0 free: the
+        region interior Newton keeps its iterates in (with :meth:`move_inside` and
+        :meth:`step_fraction`; a necessary part of admissible)."""
         return _sign_bounds((0,) * len(self.names()))
+
+    def move_inside(self, u: np.ndarray, margin: float) -> None:
+        """Move u (K, n) in place inside the region of interior Newton: each sign-bounded
+        unknown at least ``margin`` x its variable scale from zero."""
+        signs = self.signs()
+        bounded = np.flatnonzero(signs)
+        if len(bounded):
+            s = signs[bounded]
+            v = u[:, bounded] * s
+            floor = margin * self.variable_scale(u)[:, bounded]
+            if not (v >= floor).all():
+                u[:, bounded] = s * np.maximum(v, floor)
+
+    def step_fraction(self, u: np.ndarray, du: np.ndarray, tau: float) -> np.ndarray:
+        """Largest t <= 1 (K,) that keeps u + t du (u, du: (K, n), u inside the region) at
+        most ``tau`` of the way to the region's boundary."""
+        return boundary_fraction(bounded_rows(self.signs()), u.T, du.T, tau)
 
     def with_material(self, w, EA) -> "System":
         """The same problems with per-problem cable weight ``w`` (N/m) and stiffness ``EA`` (N)."""
@@ -632,6 +677,26 @@ class DKSystem(_CableSystem):
 
     def signs(self):
         return _sign_bounds((0,) * self.ph + (-1,) + (1,) * self.N + (0,) * self.N)  # z < 0, Fx > 0
+
+    def move_inside(self, u, margin):
+        """Also B's horizontal position between the winches' verticals (2-1) or inside their
+        triangle (3-1), each barycentric coordinate at least ``POSE_MARGIN`` (an admissible
+        root lies there: the cables pull towards the winches), with the straight-leg forces
+        of S_r at the moved pose (the guessed forces belonged to the other pose)."""
+        P, q = self.robot.barycentric_map
+        ph, N = self.ph, self.N
+        lam = u[:, :ph] @ P + q
+        out = np.flatnonzero(~(lam >= POSE_MARGIN).all(axis=1))
+        if len(out):  # coordinates below the margin set to it, the others scaled to sum 1
+            lam = lam[out]
+            low = lam < POSE_MARGIN
+            rest = np.where(low, 0.0, lam).sum(axis=1, keepdims=True)
+            lam = np.where(low, POSE_MARGIN, lam * ((1 - POSE_MARGIN * low.sum(axis=1, keepdims=True)) / rest))
+            u[out, :ph] = lam @ self.robot.horizontal_anchors
+            with np.errstate(all="ignore"):
+                _, Fx, Fz = rigid_forces(self.robot, u[out, :ph + 1], self.M[out])
+            u[out, ph + 1:ph + 1 + N], u[out, ph + 1 + N:] = Fx, Fz
+        super().move_inside(u, margin)
 
 
 class MassLimitSystem(System):

@@ -71,32 +71,61 @@ def test_non_finite_start_fails_row_by_row():
         assert res.converged.sum() >= K - 2
 
 
-def test_interior_newton_keeps_to_the_admissible_region_and_finds_the_same_roots():
-    """3-1 DK from S_r over the physics-core workspace: plain Newton often crosses to Fx < 0
-    and converges to mirrored, non-physical roots; interior Newton never leaves Fx > 0, z < 0,
-    solves far more rows, and where both converge they agree (the root is unique)."""
-    robot = load_robot("cdpr31")
+@pytest.mark.parametrize("robot_name, plain_max, interior_min", [("cdpr21", 0.95, 0.97), ("cdpr31", 0.6, 0.98)])
+def test_interior_newton_keeps_to_the_admissible_region_and_finds_the_same_roots(robot_name, plain_max,
+                                                                                 interior_min):
+    """DK from S_r over the physics-core workspace: plain Newton often crosses to Fx < 0 and
+    converges to mirrored, non-physical roots (or starts from a rigid pose outside the winches'
+    span, as for about half the 2-1 rows); interior Newton starts B between the winches and never
+    leaves Fx > 0, z < 0: it solves nearly every row, and where both converge they agree."""
+    robot = load_robot(robot_name)
     rng = np.random.default_rng(8)
     pose, M = random_poses(robot, 2000, rng), random_masses(robot, 2000, rng)
     ik = newton(make_system(robot, "ik", np.column_stack([pose, M])), rigid_ik(robot, pose, M))
     ok = ik.converged
-    L0, pose, M = ik.x[ok, :3], pose[ok], M[ok]
+    N = robot.n_cables
+    L0, pose, M = ik.x[ok, :N], pose[ok], M[ok]
     system = make_system(robot, "dk", np.column_stack([L0, M]))
     x0 = rigid_dk(robot, L0, M)
     plain, inside = newton(system, x0, PLAIN), newton(system, x0, INTERIOR)
-    assert (plain.status == NewtonStatus.INADMISSIBLE).sum() > 0.1 * len(x0)
-    assert inside.converged.mean() > plain.converged.mean() + 0.2
+    assert plain.converged.mean() < plain_max and inside.converged.mean() > interior_min
     assert not np.any(inside.status == NewtonStatus.INADMISSIBLE)
     both = plain.converged & inside.converged
     np.testing.assert_allclose(inside.x[both], plain.x[both], rtol=1e-8, atol=1e-8)
     good = inside.converged
-    np.testing.assert_allclose(inside.x[good, :3], pose[good], rtol=1e-8, atol=1e-8)  # the IK's pose
+    p = robot.pose_dim
+    np.testing.assert_allclose(inside.x[good, :p], pose[good], rtol=1e-8, atol=1e-8)  # the IK's pose
     assert system.take(np.flatnonzero(good)).scaled_residual(inside.x[good]).max() < 1e-9
+
+
+def test_dk_start_moves_between_the_winches():
+    """A DK guess with B outside the winches' span (2-1) or triangle (3-1) starts inside it,
+    with the straight-leg forces of the moved pose; a guess inside is only sign-clamped."""
+    from solvers.systems import POSE_MARGIN
+    from solvers.validate import barycentric
+
+    for robot_name, L0 in (("cdpr21", [[1.5, 26.2]]), ("cdpr31", [[3.0, 30.0, 30.0]])):
+        robot = load_robot(robot_name)
+        system = make_system(robot, "dk", np.column_stack([L0, [40.0]]))
+        u = rigid_dk(robot, L0, [40.0])
+        ph = robot.pose_dim - 1
+        P, q = robot.barycentric_map
+        assert (u[:, :ph] @ P + q).min() < 0  # the rigid pose lies outside
+        moved = u.copy()
+        system.move_inside(moved, 1e-2)
+        lam = moved[:, :ph] @ P + q
+        assert lam.min() >= POSE_MARGIN - 1e-12
+        if not robot.planar:
+            np.testing.assert_allclose(barycentric(robot, moved[:, :2]), lam)
+        assert np.all(moved[:, ph + 1:ph + 1 + robot.n_cables] > 0)  # pulling legs at the moved pose
+        inside = newton(system, u, INTERIOR)
+        assert inside.converged.all()
 
 
 def test_interior_steps_stop_short_of_the_bounds():
     """A step that would cross a bound is cut to tau of the way to it; others are kept."""
-    from solvers.newton import _boundary_fraction, _bounded, _cut_step1
+    from solvers.newton import _cut_step1
+    from solvers.systems import boundary_fraction as _boundary_fraction, bounded_rows as _bounded
 
     signs = np.array([1.0, -1.0, 0.0])  # u_0 > 0, u_1 < 0, u_2 free
     u = np.array([[2.0, 1.0], [-1.0, -1.0], [5.0, 5.0]])  # (n, k): two problems
