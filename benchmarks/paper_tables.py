@@ -58,6 +58,11 @@ def pct(v: Any, digits: int = 3) -> str:
     return "n/a" if v is None else f"{f(100.0 * v, digits)} %"
 
 
+def iteration_range(x: dict) -> str:
+    """``lo-hi (mean m)`` of a Newton outcome's iterations (``iterations``, ``mean_iter``)."""
+    return "n/a" if not x["iterations"] else f"{x['iterations'][0]}-{x['iterations'][1]} (mean {f(x['mean_iter'])})"
+
+
 def table(header: list[str], rows: list[list[Any]]) -> list[str]:
     out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     out += ["| " + " | ".join(str(c).replace("|", "\\|").replace("\n", " ") for c in r) + " |" for r in rows]
@@ -305,9 +310,8 @@ def section_sr(doc: Doc) -> dict:
         x = r[key]
         return f"{x['failures']:,} / {x['rows']:,} ({pct(x['failure_share'])})"
 
-    def it(key):
-        x = r[key]
-        return "n/a" if not x["iterations"] else f"{x['iterations'][0]}-{x['iterations'][1]} (mean {f(x['mean_iter'])})"
+    def it(key, interior=False):
+        return iteration_range(r[key]["interior"] if interior else r[key])
 
     def why(key):
         x = r[key]
@@ -338,7 +342,9 @@ def section_sr(doc: Doc) -> dict:
          f"equilibrium and tensions <= 2 kN. {why('dk21_L0_2d')}. We do not reproduce the claim on uniformly drawn "
          "lengths: when |L0_1 - L0_2| is large B hangs close to the vertical of a winch with the other cable sagging "
          "below it, and S_r (the circles' intersection, or none) is far; mostly Newton then converges to a mirrored "
-         "or over-stretched root. The paper does not say how its lengths were drawn"],
+         "or over-stretched root. The paper does not say how its lengths were drawn. With interior Newton, which "
+         f"starts B between the winches, S_r fails on {r['dk21_L0_2d']['interior']['failures']:,} of these rows "
+         f"(iterations {it('dk21_L0_2d', interior=True)})"],
         ["2-1 DK, L0 <= 1.6 d (verify_dk21, 499 rows)", "n/a", fig("dk21_verify"), "exact",
          f"iterations {it('dk21_verify')}. {why('dk21_verify')}"],
         ["2-1 DK training grid (dk21)", "n/a", fig("dk21_train"), "exact", why("dk21_train")],
@@ -674,9 +680,10 @@ def section_interior(doc: Doc) -> None:
         "Plain Newton, the paper's, crosses freely to Fx < 0, where the catenary's sag term (it depends on |Fx| "
         "only) has mirrored, non-physical roots; that is where most of its failures end (the *non-physical root* "
         "counts above). cdpr-sweep's default Newton keeps its iterates in the admissible region: the guess is moved "
-        "inside (Fx_i > 0, L0_i > 0, B below the winches; at least 1 % of each unknown's scale) and each step is cut "
-        f"to at most tau = {tau} of the way to that region's boundary (the fraction-to-the-boundary rule of interior-"
-        "point methods; `solvers.newton.NewtonOptions.interior`). Near a root inside the region the full step is "
+        "inside (Fx_i > 0, L0_i > 0, B below the winches, at least 1 % of each unknown's scale; for the DK also B "
+        "between the winches' verticals, with the straight-leg forces there: about half the rigid DK poses lie "
+        f"outside) and each step is cut to at most tau = {tau} of the way to the sign bounds (the fraction-to-the-"
+        "boundary rule of interior-point methods; `solvers.newton.NewtonOptions.interior`). Near a root inside the region the full step is "
         "taken, so convergence stays quadratic, and the roots are the same (the tests compare them). The paper's "
         "studies above use plain Newton (`newton.interior: null` in `conf/experiment/paper_*.yaml`); here the same "
         "sets and strategies with interior Newton.", ""]
@@ -689,7 +696,7 @@ def section_interior(doc: Doc) -> None:
             i = x["interior"]
             rows.append([f"`{key}`", f"{x['rows']:,}", f"{x['failures']:,} ({pct(x['failure_share'])})",
                          f"{i['failures']:,} ({pct(i['failure_share'])})",
-                         "n/a" if not i["iterations"] else f"{i['iterations'][0]}-{i['iterations'][1]} (mean {f(i['mean_iter'])})"])
+                         iteration_range(i)])
         doc.lines += ["Newton from S_r alone (the sets of *Newton from S_r alone*):", ""]
         doc.lines += table(["set", "rows", "plain Newton: failures", "interior Newton: failures", "interior: iterations"], rows)
     rows = []
@@ -721,9 +728,12 @@ def section_open(doc: Doc) -> None:
                   "- 2-1 DK from S_r: the paper's 'always converges for L0 <= 2d' does not hold on uniformly drawn "
                   "lengths here with plain Newton (about half fail, nearly all with B near a winch's vertical and a cable "
                   "sagging below B, mostly by converging to a non-physical root). Either the paper's lengths avoid that "
-                  "region or its S_r differs from the circles' intersection (`solvers.guesses.rigid_dk`). Interior Newton "
+                  "region or its S_r differs from the circles' intersection (`solvers.guesses.rigid_dk`): for about half "
+                  "of these lengths the circles meet outside the winches' span, and the rigid tensions push. Interior "
+                  "Newton, which starts B between the winches, "
                   + (f"fails on {doc.sr['dk21_L0_2d']['interior']['failures']:,} of those "
-                     f"{doc.sr['dk21_L0_2d']['rows']:,} rows." if getattr(doc, "sr", None) else "is compared above."),
+                     f"{doc.sr['dk21_L0_2d']['rows']:,} rows (*Interior Newton*)." if getattr(doc, "sr", None)
+                     else "is compared in *Interior Newton*."),
                   "- 2-1 IK: S_r alone never fails on our sets, so the NN strategy has nothing to rescue; the paper's ~60 % "
                   "(NN alone) and its need for 4 L0 combinations are not reproduced with our Newton.",
                   "- Strategies are synthesized on the 1000-row verification set; rows of the larger held-out sets that "
