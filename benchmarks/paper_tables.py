@@ -683,16 +683,15 @@ def section_interior(doc: Doc) -> None:
         "inside (Fx_i > 0, L0_i > 0, B below the winches, at least 1 % of each unknown's scale; for the DK also B "
         "between the winches' verticals, with the straight-leg forces there: about half the rigid DK poses lie "
         f"outside) and each step is cut to at most tau = {tau} of the way to the sign bounds (the fraction-to-the-"
-        "boundary rule of interior-point methods; `solvers.newton.NewtonOptions.interior`). Near a root inside the region the full step is "
-        "taken, so convergence stays quadratic, and the roots are the same (the tests compare them). The paper's "
+        "boundary rule of interior-point methods; `solvers.newton.NewtonOptions.interior`). Near a root inside "
+        "the region the full step is taken, so convergence stays quadratic, and the roots are the same (the tests "
+        "compare them). The paper's "
         "studies above use plain Newton (`newton.interior: null` in `conf/experiment/paper_*.yaml`); here the same "
         "sets and strategies with interior Newton.", ""]
     sr = getattr(doc, "sr", None)
     if sr:
         rows = []
         for key, x in sr.items():
-            if "interior" not in x:
-                continue
             i = x["interior"]
             rows.append([f"`{key}`", f"{x['rows']:,}", f"{x['failures']:,} ({pct(x['failure_share'])})",
                          f"{i['failures']:,} ({pct(i['failure_share'])})",
@@ -704,14 +703,12 @@ def section_interior(doc: Doc) -> None:
         run, scale = doc.runs[key]
         if run is None or not (run / "strategy.yaml").is_file():
             continue
-        plain = doc.timed("interior", studies.strategy_check, run, None, studies.PAPER_NEWTON)
-        inside = doc.timed("interior", studies.strategy_check, run, None, studies.INTERIOR_NEWTON)
-        rows.append([key, f"held-out `{inside['dataset']}`", _calls(plain), _calls(inside), scale["size"]])
-        if key == "dk31":
-            fresh, plain = (doc.timed("interior", studies.strategy_check, run, "verify_dk31", newton, **FRESH_DK31)
-                            for newton in (studies.INTERIOR_NEWTON, studies.PAPER_NEWTON))
-            doc.used.add(fresh["dataset"])
-            rows.append([key, f"fresh `{fresh['dataset']}`", _calls(plain), _calls(fresh), scale["size"]])
+        checks = [("held-out", None, {})] + ([("fresh", "verify_dk31", FRESH_DK31)] if key == "dk31" else [])
+        for label, dataset, overrides in checks:
+            plain, inside = (doc.timed("interior", studies.strategy_check, run, dataset, newton, **overrides)
+                             for newton in (studies.PAPER_NEWTON, studies.INTERIOR_NEWTON))
+            doc.used.add(inside["dataset"])
+            rows.append([key, f"{label} `{inside['dataset']}`", _calls(plain), _calls(inside), scale["size"]])
     if rows:
         doc.lines += ["Each study's strategy (synthesized with plain Newton, order unchanged), without the fallback; "
                       "times batched, one run each here:", ""]

@@ -61,9 +61,9 @@ class NewtonOptions:
         Newton: the guess is first moved inside a region that holds every admissible root
         (:meth:`~solvers.systems.System.move_inside`: Fx_i > 0, L0_i > 0; for the DK also B
         below the winches and between their verticals), ``INTERIOR_MARGIN`` from its
-        boundary, and every step is cut to at most tau of the way to that boundary
-        (:meth:`~solvers.systems.System.step_fraction`; the fraction-to-the-boundary rule of
-        interior-point methods). Iterates then never cross to the mirrored,
+        boundary, and every step is cut to at most tau of the way to the sign bounds
+        (:meth:`~solvers.systems.System.signs`, :func:`~solvers.systems.boundary_fraction`;
+        the fraction-to-the-boundary rule of interior-point methods). Iterates then never cross to the mirrored,
         non-physical roots (Fx < 0) that attract plain Newton; near an interior root the
         full step is taken, so convergence stays quadratic.
     """
@@ -167,7 +167,8 @@ def _newton_one(kernel, j: int, out, options: NewtonOptions, u: list | None = No
     tol, eps, max_iter, interior = options.tol, options.eps, options.max_iter, options.interior
     isfinite = math.isfinite
     start, last0 = u, last
-    bounded = np.flatnonzero(kernel.system.signs()).tolist()
+    if interior is not None:
+        bounded = np.flatnonzero(kernel.system.signs()).tolist()
     try:
         data = kernel.data1(j)
         if u is None:
@@ -314,6 +315,7 @@ def _newton_generic(system: System, out, options: NewtonOptions, chunk: int, thr
     x, status, iterations, residual = out
     K = len(x)
     last_step = np.full(K, np.inf)
+    bounded = bounded_rows(system.signs())  # the same for every sub-batch
 
     def iterate(rows: np.ndarray, final: bool) -> np.ndarray:
         """One Newton iteration on ``rows``; returns the mask of rows that keep running."""
@@ -335,7 +337,7 @@ def _newton_generic(system: System, out, options: NewtonOptions, chunk: int, thr
         if not final:
             last_step[rows] = np.max(np.abs(du) / sub.variable_scale(xa), axis=1)
             if options.interior is not None:
-                du *= sub.step_fraction(xa, du, options.interior)[:, None]
+                du *= boundary_fraction(bounded, xa.T, du.T, options.interior)[:, None]
             x[idx[keep]] = xa[keep] + du[keep]
             iterations[idx[keep]] += 1
         return keep

@@ -30,6 +30,7 @@ from .guesses import rigid_forces
 from .interval import Interval
 from .linalg import cramer2, cramer3, solve_small
 from .robot import G, Robot
+from .validate import barycentric
 
 #: default strain cap of admissible DK roots (tension / EA)
 MAX_STRAIN = 0.05
@@ -158,8 +159,8 @@ class System:
 
     def signs(self) -> np.ndarray:
         """Sign bounds of the unknowns (n,): +1 must stay > 0, -1 must stay < 0, 0 free: the
-        region interior Newton keeps its iterates in (with :meth:`move_inside` and
-        :meth:`step_fraction`; a necessary part of admissible)."""
+        bounds interior Newton keeps its iterates in (:func:`boundary_fraction`; a necessary
+        part of admissible)."""
         return _sign_bounds((0,) * len(self.names()))
 
     def move_inside(self, u: np.ndarray, margin: float) -> None:
@@ -173,11 +174,6 @@ class System:
             floor = margin * self.variable_scale(u)[:, bounded]
             if not (v >= floor).all():
                 u[:, bounded] = s * np.maximum(v, floor)
-
-    def step_fraction(self, u: np.ndarray, du: np.ndarray, tau: float) -> np.ndarray:
-        """Largest t <= 1 (K,) that keeps u + t du (u, du: (K, n), u inside the region) at
-        most ``tau`` of the way to the region's boundary."""
-        return boundary_fraction(bounded_rows(self.signs()), u.T, du.T, tau)
 
     def with_material(self, w, EA) -> "System":
         """The same problems with per-problem cable weight ``w`` (N/m) and stiffness ``EA`` (N)."""
@@ -683,9 +679,8 @@ class DKSystem(_CableSystem):
         triangle (3-1), each barycentric coordinate at least ``POSE_MARGIN`` (an admissible
         root lies there: the cables pull towards the winches), with the straight-leg forces
         of S_r at the moved pose (the guessed forces belonged to the other pose)."""
-        P, q = self.robot.barycentric_map
         ph, N = self.ph, self.N
-        lam = u[:, :ph] @ P + q
+        lam = barycentric(self.robot, u[:, :ph])
         out = np.flatnonzero(~(lam >= POSE_MARGIN).all(axis=1))
         if len(out):  # coordinates below the margin set to it, the others scaled to sum 1
             lam = lam[out]

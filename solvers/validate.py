@@ -18,7 +18,8 @@ PLANE_TOLERANCE = 1e-12
 
 
 def barycentric(robot: Robot, xy: np.ndarray) -> np.ndarray:
-    """Barycentric coordinates (K, 3) of horizontal points (K, 2) in the anchor triangle."""
+    """Barycentric coordinates (K, N) of horizontal points (K, pose_dim - 1) in the anchor
+    triangle (3-1) or segment (2-1)."""
     P, q = robot.barycentric_map
     lam = xy @ P
     lam += q

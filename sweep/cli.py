@@ -41,8 +41,6 @@ def _apply(obj, values: dict[str, str], group: str):
         if value.lower() in ("none", "null") and "None" in str(fields[key].type):
             changes[key] = None
             continue
-        if kind is type(None):  # a field that is None by default takes floats
-            kind = float
         try:
             changes[key] = value.lower() in ("1", "true", "yes") if kind is bool else kind(value)
         except ValueError:

@@ -287,30 +287,32 @@ def _sr_figures(frame, d: float | None = None) -> dict[str, Any]:
     return out
 
 
+def _sr_newton(ds, **changes):
+    """The system of a dataset's inputs and Newton from S_r on it, with the dataset's Newton
+    settings (the paper's plain Newton) changed by ``changes``."""
+    from solvers.problem import input_names, make_system, rigid_guess
+
+    robot, problem = ds.robot, ds.spec.problem
+    X = ds.frame[input_names(robot, problem)].to_numpy(dtype=float)
+    system = make_system(robot, problem, X)
+    options = dataclasses.replace(ds.spec.newton_options(), **changes)
+    return system, newton(system, rigid_guess(robot, problem, X), options)
+
+
 def _sr_roots(ds) -> dict[str, Any]:
     """Where Newton from S_r ends on a dataset when admissibility is not checked:
     ``any_root`` rows converged to some root, ``nonphysical`` of them to a non-physical one
     (Fx <= 0: the mirrored catenary; DK: B above the winches or a strain over 5 %)."""
     from solvers.newton import NewtonStatus
-    from solvers.problem import input_names, make_system, rigid_guess
 
-    robot, problem = ds.robot, ds.spec.problem
-    X = ds.frame[input_names(robot, problem)].to_numpy(dtype=float)
-    opts = dataclasses.replace(ds.spec.newton_options(), admissible=False)
-    system = make_system(robot, problem, X)
-    res = newton(system, rigid_guess(robot, problem, X), opts)
+    system, res = _sr_newton(ds, admissible=False)
     conv = res.status == NewtonStatus.CONVERGED
     return {"any_root": int(conv.sum()), "nonphysical": int((conv & ~system.admissible(res.x)).sum())}
 
 
 def _sr_interior(ds) -> dict[str, Any]:
     """Newton from S_r on a dataset with interior Newton (ours): failures and iterations."""
-    from solvers.problem import input_names, make_system, rigid_guess
-
-    robot, problem = ds.robot, ds.spec.problem
-    X = ds.frame[input_names(robot, problem)].to_numpy(dtype=float)
-    opts = dataclasses.replace(ds.spec.newton_options(), interior=INTERIOR_NEWTON.interior)
-    res = newton(make_system(robot, problem, X), rigid_guess(robot, problem, X), opts)
+    _, res = _sr_newton(ds, interior=INTERIOR_NEWTON.interior)
     return _outcome(res.converged, res.iterations)
 
 
