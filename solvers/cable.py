@@ -53,10 +53,6 @@ def _mid(x):
 # Python floats take math.sqrt (correctly rounded like np.sqrt, and stays a Python float);
 # arcsinh stays numpy's (math.asinh rounds differently), converted back to a Python float.
 # Every other type (arrays, intervals, balls) goes through the numpy ufuncs.
-def _sqrt(x):
-    return math.sqrt(x) if type(x) is float else np.sqrt(x)
-
-
 def _arcsinh(x):
     return float(np.arcsinh(x)) if type(x) is float else np.arcsinh(x)
 
@@ -65,25 +61,6 @@ def _sign(x):
     if type(x) is float:  # np.sign's values: +-1, 0.0 for +-0, NaN for NaN
         return 1.0 if x > 0.0 else -1.0 if x < 0.0 else 0.0 if x == 0.0 else x
     return np.sign(x)
-
-
-def _core(L0, Fx, Fz, w):
-    """Shared sub-expressions: w L0, c, T_A, T_B, T_A T_B, s = T_A T_B - Fz c (stable), Fx^2."""
-    wl = w * L0
-    c = Fz - wl
-    fx2 = Fx * Fx
-    fz2 = Fz * Fz
-    ta2 = fx2 + c * c
-    tb = _sqrt(fx2 + fz2)
-    ta = _sqrt(ta2)
-    fzc = Fz * c
-    tatb = ta * tb
-    # For Fz c > 0, T_A T_B - Fz c cancels; (T_A T_B)^2 - (Fz c)^2 = Fx^2 (Fx^2 + c^2 + Fz^2).
-    if type(fzc) is float:  # Python floats: only the branch taken
-        s = fx2 * (ta2 + fz2) / (tatb + fzc) if fzc > 0 else tatb - fzc
-    else:
-        s = _where(_mid(fzc) > 0, fx2 * (ta2 + fz2) / (tatb + fzc), tatb - fzc)
-    return wl, c, fx2, ta, tb, tatb, s
 
 
 def residual(L0, Fx, Fz, h, v, w, EA):
@@ -107,9 +84,27 @@ def residual_and_jacobian(L0, Fx, Fz, h, v, w, EA):
 
 def _evaluate(L0, Fx, Fz, h, v, w, EA, jacobian: bool, residual: bool = True):
     """The model's formulas, for numpy arrays (broadcast together), intervals, balls and
-    Python floats (which may raise ZeroDivisionError where arrays give inf/NaN)."""
-    wl, c, fx2, ta, tb, tatb, s = _core(L0, Fx, Fz, w)
-    sgn = _sign(_mid(Fx))
+    Python floats (which may raise ZeroDivisionError where arrays give inf/NaN).
+
+    Shared sub-expressions: w L0, c, T_A, T_B, T_A T_B, s = T_A T_B - Fz c (stable), Fx^2."""
+    wl = w * L0
+    c = Fz - wl
+    floats = type(c) is float and type(Fx) is float  # Python floats: so is every term below
+    sqrt = math.sqrt if floats else np.sqrt
+    fx2 = Fx * Fx
+    fz2 = Fz * Fz
+    ta2 = fx2 + c * c
+    tb = sqrt(fx2 + fz2)
+    ta = sqrt(ta2)
+    fzc = Fz * c
+    tatb = ta * tb
+    # For Fz c > 0, T_A T_B - Fz c cancels; (T_A T_B)^2 - (Fz c)^2 = Fx^2 (Fx^2 + c^2 + Fz^2).
+    if floats:  # only the branch taken
+        s = fx2 * (ta2 + fz2) / (tatb + fzc) if fzc > 0 else tatb - fzc
+        sgn = _sign(Fx)
+    else:
+        s = _where(_mid(fzc) > 0, fx2 * (ta2 + fz2) / (tatb + fzc), tatb - fzc)
+        sgn = _sign(_mid(Fx))
     sum_t = ta + tb
     fs = fx2 + s
     d_asinh = sgn * _arcsinh(wl * fs / (fx2 * sum_t))  # asinh(Fz/Fx) - asinh(c/Fx)

@@ -151,9 +151,9 @@ def newton(system: System, x0: np.ndarray, options: NewtonOptions = NewtonOption
         _newton_batched(kernel, out, options, chunk, bool(threads))
     if options.admissible:
         bad = status == _CONVERGED
-        if bad.any():
+        if np.count_nonzero(bad):
             bad &= ~system.admissible(x)
-            if bad.any():
+            if np.count_nonzero(bad):
                 status[bad] = _INADMISSIBLE
     return NewtonResult(x=x, status=status, iterations=iterations, residual=residual)
 
@@ -168,14 +168,14 @@ def _newton_one(kernel, j: int, out, options: NewtonOptions, u: list | None = No
     isfinite = math.isfinite
     start, last0 = u, last
     if interior is not None:
-        bounded = np.flatnonzero(kernel.system.signs()).tolist()
+        bounded = bounded_rows(kernel.system.signs())  # a slice: the kernels' L0 and Fx rows
     try:
         data = kernel.data1(j)
         if u is None:
             u = x[j].tolist()
             if interior is not None:
                 u = kernel.inside1(u, data, INTERIOR_MARGIN)
-                x[j] = u  # where the batch path would start after an ArithmeticError
+            start = u  # where the batch path starts after an ArithmeticError
         for it in range(it0, max_iter + 1):
             final = it == max_iter
             # after a step below eps, the residual alone (the same rn) usually ends it
@@ -197,7 +197,7 @@ def _newton_one(kernel, j: int, out, options: NewtonOptions, u: list | None = No
             u = list(map(operator.add, u, du))
     except ArithmeticError:
         rows = slice(j, j + 1)
-        U = x[rows].T.copy() if start is None else np.array(start, dtype=float)[:, None]
+        U = np.array(start, dtype=float)[:, None]
         with np.errstate(all="ignore"):
             _newton_rows(kernel, U, kernel.pack(rows), np.arange(j, j + 1), np.full(1, it0, dtype=np.int32),
                          np.full(1, last0), out, options, False, tail=False)
@@ -355,10 +355,8 @@ def _newton_generic(system: System, out, options: NewtonOptions, chunk: int, thr
             active = np.concatenate([_indices(rows, K)[k] for rows, k in zip(parts, keeps)])
 
 
-def _cut_step1(bounded: list[int], u: list, du: list, tau: float) -> list:
+def _cut_step1(bounded: slice, u: list, du: list, tau: float) -> list:
     """:func:`~solvers.systems.boundary_fraction` applied to one problem's step (floats, the
-    same operations)."""
-    if not bounded:
-        return du
-    m = -min([du[i] / u[i] for i in bounded])
+    same operations); ``bounded``: the contiguous rows of :func:`~solvers.systems.bounded_rows`."""
+    m = -min(map(operator.truediv, du[bounded], u[bounded]))
     return [d * (tau / m) for d in du] if m > tau else du

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from .continuation import ContinuationOptions
@@ -23,11 +25,12 @@ def solve(problem: str, robot: Robot, X, strategy: Strategy | None = None, fallb
     ``status='invalid'`` and a message; nothing raises for bad values.
     """
     if strategy is None:
-        strategy = Strategy(problem=problem, robot=robot.name, cable=robot.cable.name)
+        strategy = Strategy(problem=problem, robot=robot.name, cable=robot.cable.name,
+                            newton=NewtonOptions() if newton is None else newton)
+    elif newton is not None:  # the caller's strategy stays as it is
+        strategy = dataclasses.replace(strategy, newton=newton)
     if strategy.problem != problem:
         raise ValueError(f"strategy solves {strategy.problem!r}, not {problem!r}")
-    if newton is not None:
-        strategy.newton = newton
     return strategy.solve(X, robot=robot, fallback=fallback, certify=certify, continuation=continuation)
 
 

@@ -224,16 +224,15 @@ class Strategy:
         X = np.asarray(X, dtype=float)
         K = len(X)
         t0 = time.perf_counter()
-        valid, msg = validate(robot, self.problem, X)
+        valid, message = validate(robot, self.problem, X)  # message: "" on valid rows
         N = robot.n_cables
         n = 2 * N + (N if self.problem == "ik" else robot.pose_dim)  # len(unknown_names(...))
-        x = np.full((K, n), np.nan)
-        status = np.full(K, "failed", dtype=object)
-        message = np.full(K, "", dtype=object)
-        guess = np.full(K, "", dtype=object)
+        x = _filled((K, n), np.nan)
+        status = _filled(K, "failed", object)
+        guess = _filled(K, "", object)
         calls = np.zeros(K, dtype=np.int32)
         iters = np.zeros(K, dtype=np.int32)
-        residual = np.full(K, np.nan)
+        residual = _filled(K, np.nan)
         time_us = np.zeros(K)
         solved = np.zeros(K, dtype=bool)
         newton_status = np.zeros(K, dtype=np.int8)
@@ -245,11 +244,10 @@ class Strategy:
         def rows(sys, idx, n):  # the sub-batch idx of sys (of n problems); sys itself if all
             return sys if len(idx) == n else sys.take(idx)
 
-        if valid.all():
+        if np.count_nonzero(valid) == K:
             todo = np.arange(K)
         else:
-            invalid = ~valid
-            status[invalid], message[invalid] = "invalid", msg[invalid]
+            status[~valid] = "invalid"
             todo = np.flatnonzero(valid)
         time_us += (time.perf_counter() - t0) * 1e6 / max(K, 1)
         system = make_system(robot, self.problem, X)
@@ -261,7 +259,7 @@ class Strategy:
             g = self.guess(spec, robot, X if every else X[todo])
             res = newton(rows(system, todo, K), g, self.newton)
             ok = res.converged
-            if every and ok.all():  # the common case, without fancy indexing
+            if every and np.count_nonzero(ok) == K:  # the common case, without fancy indexing
                 calls += 1
                 iters += res.iterations
                 x[:], guess[:], residual[:], status[:], solved[:] = res.x, spec.name, res.residual, "ok", True
@@ -309,3 +307,10 @@ class Strategy:
 
     def inputs(self, robot: Robot | None = None) -> list[str]:
         return input_names(self.make_robot() if robot is None else robot, self.problem)
+
+
+def _filled(shape, value, dtype=float) -> np.ndarray:
+    """``np.full(shape, value, dtype)`` at about half its cost (small arrays: single solves)."""
+    out = np.empty(shape, dtype=dtype)
+    out.fill(value)
+    return out

@@ -20,6 +20,7 @@ the forces, Newton on the full IK system from a guess that satisfies them (any c
 from __future__ import annotations
 
 import functools
+import math
 import re
 from dataclasses import dataclass
 
@@ -49,8 +50,14 @@ def _zeros(like, shape):
 def geometry(robot: Robot, pose):
     """Horizontal distances ``h`` (K, N), unit vectors ``n`` (K, N, ph) and ``v`` (K, N).
 
-    ``pose`` is (K, pose_dim); ``ph = pose_dim - 1`` horizontal axes.
+    ``pose`` is (K, pose_dim); ``ph = pose_dim - 1`` horizontal axes. One pose is computed
+    on Python floats (:func:`_geometry1`), with the same bits.
     """
+    if len(pose) == 1:
+        try:
+            return _geometry1(robot, pose[0].tolist())
+        except ZeroDivisionError:  # h = 0: the arrays give its inf/NaN
+            pass
     ph = robot.pose_dim - 1
     diff = pose[:, None, :ph] - robot.horizontal_anchors[None]
     if ph == 1:
@@ -61,6 +68,25 @@ def geometry(robot: Robot, pose):
         n = diff / h[..., None]
     v = pose[:, None, ph] - robot.anchors[None, :, 2]
     return h, n, v
+
+
+def _geometry1(robot: Robot, p: list[float]):
+    """:func:`geometry` of one pose ``p`` on Python floats, the same operations (a numpy call
+    on a small array costs as much as ~20 float operations); raises ZeroDivisionError at h = 0."""
+    ph = len(p) - 1
+    h, n, v = [], [], []
+    for ax, ay, az in robot.anchors.tolist():
+        dx = p[0] - ax
+        if ph == 1:
+            hi = math.sqrt(dx * dx)
+            n.append([dx / hi])
+        else:
+            dy = p[1] - ay
+            hi = math.sqrt(dx * dx + dy * dy)
+            n.append([dx / hi, dy / hi])
+        h.append(hi)
+        v.append(p[ph] - az)
+    return np.array([h]), np.array([n]), np.array([v])
 
 
 def _mid_of(x):
@@ -77,9 +103,15 @@ def _sign_bounds(signs: tuple[int, ...]) -> np.ndarray:
 
 def bounded_rows(signs: np.ndarray) -> slice | np.ndarray:
     """Rows of the bounded unknowns of :meth:`System.signs`: a slice where they are contiguous."""
+    return _bounded_rows(tuple(signs.tolist()))
+
+
+@functools.cache
+def _bounded_rows(signs: tuple[float, ...]) -> slice | np.ndarray:
     rows = np.flatnonzero(signs)
     if len(rows) and rows[-1] - rows[0] + 1 == len(rows):
         return slice(int(rows[0]), int(rows[-1]) + 1)
+    rows.flags.writeable = False
     return rows
 
 
@@ -101,7 +133,9 @@ def _col(x, K):
     """Broadcast a scalar or (K,) parameter to a (K, 1) column."""
     x = np.asarray(x, dtype=float)
     if x.ndim == 0:
-        return np.full((K, 1), x)
+        out = np.empty((K, 1))  # np.full at half its cost (single problems)
+        out.fill(x)
+        return out
     x = x.reshape(-1, 1)
     return x if len(x) == K else np.broadcast_to(x, (K, 1))
 

@@ -7,6 +7,9 @@ with ``status=invalid``.
 
 from __future__ import annotations
 
+import functools
+import math
+
 import numpy as np
 
 from .robot import Robot
@@ -35,17 +38,34 @@ def _first_message(checks: list[tuple[np.ndarray, str]]) -> tuple[np.ndarray, np
         texts += [text] if isinstance(text, str) else text
     masks = np.concatenate([m.reshape(len(m), -1) for m in masks], axis=1)
     bad = masks.any(axis=1)
-    message = np.full(len(masks), "", dtype=object)
-    if bad.any():
+    message = _no_messages(len(masks))
+    if np.count_nonzero(bad):
         message[bad] = np.array(texts, dtype=object)[masks[bad].argmax(axis=1)]
     return ~bad, message
 
 
+def _no_messages(K: int) -> np.ndarray:
+    message = np.empty(K, dtype=object)
+    message.fill("")
+    return message
+
+
+@functools.cache
+def _plane_messages(N: int, planar: bool) -> list[str]:
+    """The message of a pose on each vertical plane of the robot (below a winch for 2-1)."""
+    if planar:
+        return [f"B is exactly below winch {i + 1}: no equilibrium" for i in range(N)]
+    others = [[c + 1 for c in range(N) if c != i] for i in range(N)]
+    return [f"B is on the vertical plane through A{j} and A{k}: no equilibrium" for j, k in others]
+
+
 def validate_ik(robot: Robot, pose: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Valid rows (K,) and messages (K,) for IK inputs ``pose`` (K, pose_dim), ``M`` (K,)."""
+    if len(pose) == 1 and _valid1_ik(robot, pose, float(M[0])):
+        return np.ones(1, dtype=bool), _no_messages(1)
     finite = np.isfinite(pose).all(axis=1)
     finite &= np.isfinite(M)
-    safe = pose if finite.all() else np.where(finite[:, None], pose, -1.0)
+    safe = pose if np.count_nonzero(finite) == len(finite) else np.where(finite[:, None], pose, -1.0)
     N = robot.n_cables
     checks = [
         (~finite, "non-finite input"),
@@ -55,16 +75,27 @@ def validate_ik(robot: Robot, pose: np.ndarray, M: np.ndarray) -> tuple[np.ndarr
     if robot.planar:
         x, xa = safe[:, 0], robot.anchors[:, 0]
         size = float(xa.max() - xa.min())
-        checks.append((np.abs(x[:, None] - xa[None]) <= PLANE_TOLERANCE * size,
-                       [f"B is exactly below winch {i + 1}: no equilibrium" for i in range(N)]))
+        checks.append((np.abs(x[:, None] - xa[None]) <= PLANE_TOLERANCE * size, _plane_messages(N, True)))
         checks.append(((x < xa[0]) | (x > xa[1]), "B is outside the span A1-A2: a cable would have to push"))
     else:
         lam = barycentric(robot, safe[:, :2])
-        others = [[c + 1 for c in range(N) if c != i] for i in range(N)]
-        checks.append((np.abs(lam) <= PLANE_TOLERANCE,
-                       [f"B is on the vertical plane through A{j} and A{k}: no equilibrium" for j, k in others]))
+        checks.append((np.abs(lam) <= PLANE_TOLERANCE, _plane_messages(N, False)))
         checks.append(((lam < 0).any(axis=1), "B is outside the prism through the winch points"))
     return _first_message(checks)
+
+
+def _valid1_ik(robot: Robot, pose: np.ndarray, M: float) -> bool:
+    """Whether one pose (1, pose_dim) passes every check of :func:`validate_ik`: the same
+    comparisons of the same numbers, on Python floats (the common case of a single solve,
+    without the checks' numpy calls)."""
+    p = pose[0].tolist()
+    if not (all(map(math.isfinite, p)) and math.isfinite(M) and M > 0 and p[-1] < 0):
+        return False
+    if robot.planar:
+        xa = robot.anchors[:, 0].tolist()
+        tol = PLANE_TOLERANCE * (max(xa) - min(xa))
+        return xa[0] <= p[0] <= xa[1] and all(abs(p[0] - a) > tol for a in xa)
+    return min(barycentric(robot, pose[:, :2])[0].tolist()) > PLANE_TOLERANCE
 
 
 def validate_dk(robot: Robot, L0: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

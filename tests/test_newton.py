@@ -136,6 +136,6 @@ def test_interior_steps_stop_short_of_the_bounds():
     # goes exactly half-way (-1 -> -0.5), allowed; the free u_2 never limits the step
     np.testing.assert_array_equal(t, [0.25, 1.0])
     for j in range(2):
-        one = _cut_step1([0, 1], u[:, j].tolist(), du[:, j].tolist(), 0.5)
+        one = _cut_step1(_bounded(signs), u[:, j].tolist(), du[:, j].tolist(), 0.5)
         np.testing.assert_array_equal(one, du[:, j] * t[j])
     np.testing.assert_array_equal(_boundary_fraction(_bounded(np.zeros(3)), u, du, 0.5), [1.0, 1.0])

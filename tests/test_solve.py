@@ -11,6 +11,7 @@ from solvers.mass_limit import mass_at_pose, workspace_mass_limit
 from solvers.newton import NewtonOptions
 from solvers.problem import make_system
 from solvers.systems import IKSystem
+from solvers.validate import PLANE_TOLERANCE, validate_ik
 
 from helpers import random_masses, random_poses
 
@@ -94,6 +95,36 @@ def test_invalid_2_1_rows():
     assert list(res.status) == ["invalid", "invalid", "invalid", "ok"]
     assert "below winch 1" in res.message[0] and "below winch 2" in res.message[1]
     assert "outside the span" in res.message[2]
+
+
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_single_rows_validate_as_in_the_batch(robot_name):
+    """One row (checked on Python floats when valid) gets the verdict and message of the batch,
+    for valid poses, every invalid case and poses within rounding of the plane tolerance."""
+    robot = load_robot(robot_name)
+    rng = np.random.default_rng(3)
+    A = robot.pose_anchors
+    pose = random_poses(robot, 30, rng)
+    bad = [np.full(robot.pose_dim, np.nan), A[0] - np.eye(robot.pose_dim)[-1],  # NaN, below winch 1
+           pose[0] * np.r_[np.ones(robot.pose_dim - 1), -1.0]]  # above the winch plane
+    size = float(np.ptp(A[:, 0]))
+    edge = []  # the first winch's vertical plane (2-1) or the plane through A1 and A2 (3-1), nudged by ~ the tolerance
+    for k in (-2.0, -1.0, 0.5, 1.0, 1.5, 2.0, 1e3):
+        if robot.planar:
+            edge.append([A[0, 0] + k * PLANE_TOLERANCE * size, -2.0])
+        else:
+            mid = 0.5 * (A[0] + A[1])
+            inward = (A[2] - mid) / np.linalg.norm(A[2] - mid)
+            edge.append(mid + k * PLANE_TOLERANCE * size * inward - [0, 0, 2.0])
+    pose = np.concatenate([pose, bad, edge])
+    M = np.concatenate([random_masses(robot, 30, rng), [1.0, 1.0, 1.0], np.ones(len(edge))])
+    M[[0, 1, 2]] = [0.0, -1.0, np.inf]
+    valid, message = validate_ik(robot, pose, M)
+    assert valid[3:30].all() and not valid[:3].any() and not valid[30:33].any()
+    assert valid[30 + len(bad):].any() and not valid[30 + len(bad):].all()  # both sides of the tolerance
+    for j in range(len(pose)):
+        one = validate_ik(robot, pose[j:j + 1], M[j:j + 1])
+        assert (one[0][0], one[1][0]) == (valid[j], message[j]), j
 
 
 def test_dk_without_equilibrium_is_invalid():

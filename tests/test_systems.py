@@ -6,11 +6,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from solvers.guesses import rigid_dk, rigid_ik
+from solvers.guesses import _rigid_forces1, rigid_dk, rigid_forces, rigid_ik
 from solvers.mass_limit import mass_at_pose
 from solvers.newton import NewtonOptions, NewtonStatus, newton
 from solvers.robot import load_robot
-from solvers.systems import DKSystem, Formulation, IKSystem, MassLimitSystem
+from solvers.systems import DKSystem, Formulation, IKSystem, MassLimitSystem, _geometry1, geometry
 
 from helpers import random_masses, random_poses
 
@@ -119,6 +119,34 @@ def test_rigid_guess_is_exact_for_rigid_legs(robot_name):
     guess = rigid_dk(robot, L0, M)
     np.testing.assert_allclose(guess[:, :robot.pose_dim], pose, rtol=1e-9, atol=1e-9)
     assert dk.scaled_residual(guess).max() < 1e-8
+
+
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_single_poses_on_floats_match_the_batch(robot_name):
+    """The geometry and the rigid forces of one pose, on Python floats, are the rows of the
+    batch bit for bit; where the arrays give inf/NaN (B below a winch, B level with the winches,
+    NaN) the single pose gives the same."""
+    robot = load_robot(robot_name)
+    rng = np.random.default_rng(11)
+    pose = random_poses(robot, 100, rng)
+    M = random_masses(robot, 100, rng)
+    geo, forces = geometry(robot, pose), rigid_forces(robot, pose, M)
+    for j in range(len(pose)):
+        for one, rows in zip(_geometry1(robot, pose[j].tolist()), geo):
+            np.testing.assert_array_equal(one, rows[j:j + 1])
+        for one, rows in zip(_rigid_forces1(robot, pose[j].tolist(), M[j]), forces):
+            np.testing.assert_array_equal(one, rows[j:j + 1])
+    below = robot.pose_anchors[:1] - np.eye(robot.pose_dim)[-1]  # h = 0
+    level = pose[:1] * np.r_[np.ones(robot.pose_dim - 1), 0.0]  # z = 0: the legs do not span the space
+    special = np.concatenate([below, level, np.full((1, robot.pose_dim), np.nan), pose[:1]])
+    with np.errstate(all="ignore"):
+        batch = geometry(robot, special), rigid_forces(robot, special, np.ones(len(special)))
+        assert not np.isfinite(batch[0][1][:3]).all() and not np.isfinite(batch[1][1][:3]).all()
+        for j in range(len(special)):
+            ones = geometry(robot, special[j:j + 1]), rigid_forces(robot, special[j:j + 1], [1.0])
+            for full, one in zip(batch, ones):
+                for a, b in zip(one, full):
+                    np.testing.assert_array_equal(a, b[j:j + 1])
 
 
 def test_rigid_dk_defined_when_spheres_do_not_intersect():
