@@ -197,3 +197,19 @@ def test_mass_limit_is_the_largest_over_the_workspace():
     grid = mass_at_pose(robot, np.column_stack([xs.ravel(), zs.ravel()])).M
     assert M_l >= np.nanmax(grid) * (1 - 1e-9)
     assert 0.5 <= x <= 5 and -5 <= z <= -1
+
+
+def test_newton_options_apply_to_this_solve_only():
+    """solve(..., newton=...) runs with those options and leaves the caller's strategy as it was."""
+    from solvers import solve
+    from solvers.strategy import Strategy
+
+    robot = load_robot("cdpr31")
+    rng = np.random.default_rng(8)
+    X = np.column_stack([random_poses(robot, 50, rng), random_masses(robot, 50, rng)])
+    strategy = Strategy(problem="ik")
+    capped = solve("ik", robot, X, strategy=strategy, fallback=False, certify=False,
+                   newton=NewtonOptions(max_iter=2))
+    assert strategy.newton == NewtonOptions()
+    assert (capped.iterations <= 2).all() and (capped.status == "failed").any()
+    assert (solve("ik", robot, X, strategy=strategy, fallback=False, certify=False).status == "ok").all()
