@@ -316,8 +316,9 @@ def _newton_generic(system: System, out, options: NewtonOptions, chunk: int, thr
     K = len(x)
     last_step = np.full(K, np.inf)
     bounded = bounded_rows(system.signs())  # the same for every sub-batch
+    tol, eps, interior = options.tol, options.eps, options.interior
 
-    def iterate(rows: np.ndarray, final: bool) -> np.ndarray:
+    def iterate(rows: np.ndarray | slice, final: bool) -> np.ndarray:
         """One Newton iteration on ``rows``; returns the mask of rows that keep running."""
         with np.errstate(all="ignore"):  # in every thread: errstate is thread-local
             return _iterate(rows, final)
@@ -325,21 +326,29 @@ def _newton_generic(system: System, out, options: NewtonOptions, chunk: int, thr
     def _iterate(rows: np.ndarray | slice, final: bool) -> np.ndarray:
         sub = system if isinstance(rows, slice) and rows == slice(0, K) else system.take(rows)
         xa = x[rows]
-        du, r = sub.newton_step(xa)  # r is the residual at xa
-        rn = sub.scaled_residual(xa, r)
+        du, rn, step = sub.newton_measures(xa)
         residual[rows] = rn
-        finite = np.isfinite(rn) & np.all(np.isfinite(xa), axis=1)
-        done = finite & (rn < options.tol) & (last_step[rows] < options.eps)
-        idx = _indices(rows, K)
-        status[idx[done]] = NewtonStatus.CONVERGED
-        status[idx[~finite]] = NewtonStatus.NONFINITE
+        finite = np.isfinite(rn)
+        finite &= np.isfinite(xa).all(axis=1)
+        done = rn < tol
+        done &= last_step[rows] < eps
+        done &= finite
         keep = finite & ~done
+        every = np.count_nonzero(keep) == len(keep)
+        if not every:
+            idx = _indices(rows, K)
+            status[idx[done]] = _CONVERGED
+            status[idx[~finite]] = _NONFINITE
         if not final:
-            last_step[rows] = np.max(np.abs(du) / sub.variable_scale(xa), axis=1)
-            if options.interior is not None:
-                du *= boundary_fraction(bounded, xa.T, du.T, options.interior)[:, None]
-            x[idx[keep]] = xa[keep] + du[keep]
-            iterations[idx[keep]] += 1
+            last_step[rows] = step
+            if interior is not None:
+                du *= boundary_fraction(bounded, xa.T, du.T, interior)[:, None]
+            if every:  # the common case, without fancy indexing
+                x[rows] = xa + du
+                iterations[rows] += 1
+            else:
+                x[idx[keep]] = xa[keep] + du[keep]
+                iterations[idx[keep]] += 1
         return keep
 
     active = np.arange(K)
@@ -351,8 +360,10 @@ def _newton_generic(system: System, out, options: NewtonOptions, chunk: int, thr
             parts = [slice(active[0] + i, active[0] + min(i + chunk, len(active))) if contiguous
                      else active[i:i + chunk] for i in range(0, len(active), chunk)]
             final = it == options.max_iter
-            keeps = _map(lambda rows: iterate(rows, final), parts, threads)
-            active = np.concatenate([_indices(rows, K)[k] for rows, k in zip(parts, keeps)])
+            run = iterate if threads and len(parts) > 1 else _iterate  # one thread: errstate set above
+            keeps = _map(lambda rows: run(rows, final), parts, threads)
+            kept = [_indices(rows, K)[k] for rows, k in zip(parts, keeps)]
+            active = kept[0] if len(kept) == 1 else np.concatenate(kept)
 
 
 def _cut_step1(bounded: slice, u: list, du: list, tau: float) -> list:

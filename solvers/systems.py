@@ -53,7 +53,7 @@ def geometry(robot: Robot, pose):
     ``pose`` is (K, pose_dim); ``ph = pose_dim - 1`` horizontal axes. One pose is computed
     on Python floats (:func:`_geometry1`), with the same bits.
     """
-    if len(pose) == 1:
+    if type(pose) is np.ndarray and len(pose) == 1:  # (intervals take the general path)
         try:
             return _geometry1(robot, pose[0].tolist())
         except ZeroDivisionError:  # h = 0: the arrays give its inf/NaN
@@ -173,6 +173,13 @@ class System:
         """Newton step ``du`` solving ``J du = -F`` and the residual ``F(u)``."""
         r = self.residual(u)
         return solve_small(self.jacobian(u), -r), r
+
+    def newton_measures(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """What an iteration of :func:`solvers.newton.newton`'s generic path needs at u (K, n):
+        the step du (K, n) of :meth:`newton_step`, the scaled residual (K,) and the step's size
+        max |du| / variable scale (K,)."""
+        du, r = self.newton_step(u)
+        return du, self.scaled_residual(u, r), np.max(np.abs(du) / self.variable_scale(u), axis=1)
 
     def newton_kernel(self) -> "IKKernel | None":
         """A fused evaluation of Newton steps and of the convergence measures for
@@ -573,6 +580,22 @@ def _cramer3_rows(R0, R1, R2, b0, b1, b2, out):
     out /= det
 
 
+def _sum_floats(terms, start: float = 0.0) -> float:
+    """``start`` plus the Python floats ``terms``, one after the other: numpy's order for a
+    sum over a short axis (a reduction or an einsum), which starts from 0.0."""
+    for t in terms:
+        start = start + t
+    return start
+
+
+def _dot(a, b) -> float:
+    """Sum of the products of the Python floats a and b, in :func:`_sum_floats`'s order."""
+    out = 0.0
+    for x, y in zip(a, b):
+        out = out + x * y
+    return out
+
+
 def _rowsum(x, out=None):
     """Sum of the rows of x (N, k) in order (x_0 + x_1) + x_2 ..., as numpy sums a short axis."""
     out = np.add(x[0], x[1], out=out)
@@ -627,7 +650,7 @@ class DKSystem(_CableSystem):
         pose, Fx, Fz = self.split(u)
         h, n, v = geometry(self.robot, pose)
         r, ((_, b, c), (_, e, f)) = cable.residual_and_jacobian(self.L0, Fx, Fz, h, v, self.w, self.EA)
-        return pose, Fx, Fz, h, n, r, (b, c, e, f)
+        return pose, Fx, Fz, h, n, v, r, (b, c, e, f)
 
     def _dn_terms(self, Fx, h, n):
         """d(sum_i Fx_i n_i)/d(B_h) (K, ph, ph): sum_i Fx_i (I - n_i n_i^T) / h_i."""
@@ -643,7 +666,7 @@ class DKSystem(_CableSystem):
     def jacobian(self, u):
         N, ph = self.N, self.ph
         p = ph + 1
-        pose, Fx, Fz, h, n, _, (b, c, e, f) = self._blocks(u)
+        pose, Fx, Fz, h, n, _, _, (b, c, e, f) = self._blocks(u)
         J = _zeros(u, (u.shape[0], 3 * N, p + 2 * N))
         i = np.arange(N)
         for k in range(ph):
@@ -666,8 +689,14 @@ class DKSystem(_CableSystem):
         return J
 
     def newton_step(self, u):
+        du, r, _ = self._newton_step(u)
+        return du, r
+
+    def _newton_step(self, u):
+        """:meth:`newton_step` ``(du, r)`` and the horizontal and vertical distances
+        ``(h, v)`` (K, N) (m) of its geometry at u."""
         ph = self.ph
-        pose, Fx, Fz, h, n, (r_h, r_v), (b, c, e, f) = self._blocks(u)
+        pose, Fx, Fz, h, n, v, (r_h, r_v), (b, c, e, f) = self._blocks(u)
         # per cable: [b c; e f] (dFx, dFz) = -(r_h, r_v) + (n . dB_h, dz)
         det = b * f - c * e
         ax = (-r_h * f + r_v * c) / det
@@ -687,7 +716,78 @@ class DKSystem(_CableSystem):
         dFx = ax + np.einsum("knj,kj->kn", Px, dB)
         dFz = az + np.einsum("knj,kj->kn", Pz, dB)
         r = np.concatenate([r_h, r_v, eq_h, eq_v[:, None]], axis=1)
-        return np.concatenate([dB, dFx, dFz], axis=1), r
+        return np.concatenate([dB, dFx, dFz], axis=1), r, (h, v)
+
+    def newton_measures(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`System.newton_measures` bit for bit, with the geometry computed once; one
+        problem on Python floats (:meth:`_measures1`), with the same bits."""
+        if len(u) == 1:
+            try:
+                du, rn, step = self._measures1(u[0].tolist())
+                return np.array([du]), np.array([rn]), np.array([step])
+            except ArithmeticError:  # a division by zero: the arrays give its inf/NaN
+                pass
+        du, r, (h, v) = self._newton_step(u)
+        _, Fx, Fz = self.split(u)
+        rn = np.max(np.abs(r) / self._residual_scale(np.sqrt(h * h + v * v), Fx, Fz), axis=1)
+        return du, rn, np.max(np.abs(du) / self.variable_scale(u), axis=1)
+
+    def _measures1(self, u: list[float]) -> tuple[list[float], float, float]:
+        """:meth:`newton_measures` of a one-problem batch on Python floats: u (n floats) ->
+        du (n floats), the scaled residual and the step's size (the scales of
+        :meth:`residual_scale` and :meth:`variable_scale`, in their order of evaluation).
+        Raises ArithmeticError (a division by zero) where the arrays give inf/NaN."""
+        N, p = self.N, self.ph + 1
+        du, r, h, v = self._step1(u)
+        Fx, Fz = u[p:p + N], u[p + N:]
+        MG = float(self.M[0]) * G
+        rho = [math.sqrt(hi * hi + vi * vi) for hi, vi in zip(h, v)]  # chords (m)
+        absf = [abs(fx) + abs(fz) for fx, fz in zip(Fx, Fz)]
+        force = MG + _sum_floats(absf)
+        rn = _nanmax([abs(ri) / s for ri, s in zip(r, rho + rho + [force] * p)])
+        fc = 1e-9 * (MG + 1.0)
+        fs = [a + fc for a in absf]
+        length = _nanmax(self.L0[0].tolist()) + 1e-12
+        return du, rn, _nanmax([abs(d) / s for d, s in zip(du, [length] * p + fs + fs)])
+
+    def _step1(self, u: list[float]) -> tuple[list[float], list[float], list[float], list[float]]:
+        """:meth:`_newton_step` of a one-problem batch on Python floats: u (n floats) -> du
+        (n), r (3N), h and v (N), by its formulas in their order of evaluation: every sum of
+        an einsum or a reduction in numpy's order (from 0.0, term after term); the last
+        contraction, whose order numpy picks by SIMD lanes, is np.einsum itself. Raises
+        ArithmeticError (a division by zero) where the arrays give inf/NaN."""
+        N, ph = self.N, self.ph
+        p = ph + 1
+        h, n, v = (a[0].tolist() for a in _geometry1(self.robot, u[:p]))  # n: N rows of ph
+        L0, Fx, Fz = self.L0[0].tolist(), u[p:p + N], u[p + N:]
+        w, EA = float(self.w[0, 0]), float(self.EA[0, 0])
+        r_h, r_v, ax, az, Px, Pz = [], [], [], [], [], []
+        for i in range(N):  # per cable: [b c; e f] (dFx, dFz) = -(r_h, r_v) + (n . dB_h, dz)
+            (rh, rv), ((_, b, c), (_, e, f)) = cable._evaluate(L0[i], Fx[i], Fz[i], h[i], v[i], w, EA, jacobian=True)
+            det = b * f - c * e
+            r_h.append(rh)
+            r_v.append(rv)
+            ax.append((-rh * f + rv * c) / det)
+            az.append((-rv * b + rh * e) / det)
+            fd, ed = f / det, -e / det
+            Px.append([fd * nk for nk in n[i]] + [-c / det])
+            Pz.append([ed * nk for nk in n[i]] + [b / det])
+        nT, PxT, PzT = list(zip(*n)), list(zip(*Px)), list(zip(*Pz))  # columns (of N cables)
+        eq_h = [_dot(Fx, nj) for nj in nT]
+        eq_v = _sum_floats(Fz) + float(self.M[0]) * G
+        A = [[_dot(nj, col) for col in PxT] for nj in nT]  # sum_i n_i Px_i^T
+        if ph > 1:  # + _dn_terms: sum_i (I - n_i n_i^T) Fx_i / h_i
+            q = [fx / hi for fx, hi in zip(Fx, h)]
+            for j, nj in enumerate(nT):
+                for m, nm in enumerate(nT):
+                    dn = [((1.0 if j == m else 0.0) - nij * nim) * qi for nij, nim, qi in zip(nj, nm, q)]
+                    A[j][m] = A[j][m] + _sum_floats(dn[1:], dn[0])
+        A.append([_sum_floats(col) for col in PzT])
+        rhs = [-eq - _dot(ax, nj) for eq, nj in zip(eq_h, nT)] + [-eq_v - _sum_floats(az)]
+        dB = list(cramer3(*A[0], *A[1], *A[2], *rhs) if p == 3 else cramer2(*A[0], *A[1], *rhs))
+        dF = np.einsum("knj,kj->kn", np.array([Px, Pz]), np.array([dB, dB])).tolist()
+        du = dB + [a + t for a, t in zip(ax, dF[0])] + [a + t for a, t in zip(az, dF[1])]
+        return du, r_h + r_v + eq_h + [eq_v], h, v
 
     def residual_scale(self, u):
         pose, Fx, Fz = self.split(u)
@@ -695,10 +795,13 @@ class DKSystem(_CableSystem):
         return self._residual_scale(np.sqrt(h * h + v * v), Fx, Fz)
 
     def variable_scale(self, u):
-        pose, Fx, Fz = self.split(u)
-        fs = self._force_scale(Fx, Fz)
-        length = np.max(self.L0, axis=1, keepdims=True) + 1e-12
-        return np.concatenate([np.broadcast_to(length, pose.shape), fs, fs], axis=1)
+        """The largest length (m) for the pose, |Fx| + |Fz| + 1e-9 (M g + 1) (N) for both forces."""
+        p, N = self.ph + 1, self.N
+        _, Fx, Fz = self.split(u)
+        out = np.empty((len(u), p + 2 * N))
+        out[:, :p] = self.L0.max(axis=1, keepdims=True) + 1e-12
+        out[:, p:p + N] = out[:, p + N:] = self._force_scale(Fx, Fz)
+        return out
 
     def admissible(self, u):
         pose, Fx, _ = self.split(u)

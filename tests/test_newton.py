@@ -139,3 +139,24 @@ def test_interior_steps_stop_short_of_the_bounds():
         one = _cut_step1(_bounded(signs), u[:, j].tolist(), du[:, j].tolist(), 0.5)
         np.testing.assert_array_equal(one, du[:, j] * t[j])
     np.testing.assert_array_equal(_boundary_fraction(_bounded(np.zeros(3)), u, du, 0.5), [1.0, 1.0])
+
+
+@both_newtons
+@pytest.mark.parametrize("robot_name", ["cdpr21", "cdpr31"])
+def test_generic_dk_path_is_the_same_in_any_chunks(robot_name, options):
+    """The DK runs the generic path: chunks of a few rows (on threads, non-contiguous once
+    rows stop, single rows on Python floats) give every row the bits of one chunk."""
+    robot = load_robot(robot_name)
+    rng = np.random.default_rng(9)
+    pose, M = random_poses(robot, 600, rng), random_masses(robot, 600, rng)
+    N = robot.n_cables
+    L0 = newton(make_system(robot, "ik", np.column_stack([pose, M])), rigid_ik(robot, pose, M)).x[:, :N]
+    L0[::5] *= 1.05  # some rows without an admissible root
+    system = make_system(robot, "dk", np.column_stack([L0, M]))
+    x0 = rigid_dk(robot, L0, M)
+    x0[7, 0] = np.nan
+    whole = newton(system, x0, options)
+    parts = newton(system, x0, options, chunk=5, threads=True)
+    assert len(set(whole.status.tolist())) >= 3 and len(set(whole.iterations.tolist())) > 5
+    for field in ("x", "status", "iterations", "residual"):
+        np.testing.assert_array_equal(getattr(parts, field), getattr(whole, field))

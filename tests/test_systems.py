@@ -225,3 +225,37 @@ def test_newton_chunked_equals_unchunked():
     np.testing.assert_array_equal(a.status, b.status)
     np.testing.assert_array_equal(a.iterations, b.iterations)
     np.testing.assert_allclose(a.x[a.converged], b.x[b.converged], rtol=1e-12)
+
+
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_dk_newton_measures_are_the_step_and_scales_bit_for_bit(robot_name):
+    """DKSystem.newton_measures (one iteration of the generic Newton path) gives the values of
+    newton_step, scaled_residual and variable_scale to the last bit: on arrays for batches, on
+    Python floats for single problems; where the floats divide by zero (Fx = 0, B below a winch)
+    the single problem takes the arrays' inf/NaN, like NaN iterates."""
+    robot = load_robot(robot_name)
+    rng = np.random.default_rng(12)
+    pose, M = random_poses(robot, 200, rng), random_masses(robot, 200, rng)
+    N, p = robot.n_cables, robot.pose_dim
+    L0 = rigid_ik(robot, pose, M)[:, :N] * rng.uniform(0.98, 1.02, (200, N))
+    system = DKSystem(robot, L0, M, w=robot.cable.w * rng.uniform(0.5, 2.0, 200))
+    u = rigid_dk(robot, L0, M) * rng.uniform(0.9, 1.1, (200, p + 2 * N))
+    u[0, p] = 0.0  # Fx_1 = 0
+    u[1, :p - 1] = robot.horizontal_anchors[0]  # h_1 = 0
+    u[2, 1] = np.nan
+    with np.errstate(all="ignore"):
+        du, r = system.newton_step(u)
+        expected = du, system.scaled_residual(u, r), np.max(np.abs(du) / system.variable_scale(u), axis=1)
+        assert not np.isfinite(expected[0][:3]).all(axis=1).any() and np.isfinite(expected[0][3:]).all()
+        for got, want in zip(system.newton_measures(u), expected):
+            np.testing.assert_array_equal(got, want)
+        for j in range(len(u)):
+            one = system.take(np.array([j]))
+            if j < 2:
+                with pytest.raises(ArithmeticError):
+                    one._measures1(u[j].tolist())
+            else:  # the floats themselves, not the arrays' fallback
+                for got, want in zip(one._measures1(u[j].tolist()), expected):
+                    np.testing.assert_array_equal(got, want[j])
+            for got, want in zip(one.newton_measures(u[j:j + 1]), expected):
+                np.testing.assert_array_equal(got, want[j:j + 1])
