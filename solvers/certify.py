@@ -23,7 +23,10 @@ n = p + 2N.
 - F(x) and J(X) are the model's own formulas (:mod:`solvers.cable`, and the geometry and
   equilibrium of :mod:`solvers.systems`) evaluated in midpoint-radius arithmetic
   (:class:`~solvers.interval.Ball`): a few float operations per operation, no min/max of
-  four products, no ``nextafter``. Only the nonzero blocks of J are evaluated and used: the
+  four products, no ``nextafter``. The box's unknowns are made by ``Ball.box``, which measures
+  their relative floor min r/|x| (about eps: the variable scales are at least |x| for the
+  forces and the IK's lengths): most operations of J(X) then fold their rounding error into
+  one factor. Only the nonzero blocks of J are evaluated and used: the
   per-cable catenary derivatives and, for the DK, the pose-dependent geometry; the other
   entries are exact (0, +-1, and the IK's horizontal unit vectors, which are float data of the
   system). The data w, EA and M enter as exact reals: 1/EA and M g are enclosed, not rounded. A
@@ -78,7 +81,8 @@ Other systems take the dense path: :class:`~solvers.interval.Interval` evaluatio
 ``system.residual`` / ``system.jacobian`` and a LAPACK inverse per row.
 
 All bounds assume IEEE binary64 in round to nearest with gradual underflow;
-:func:`krawczyk` checks that environment and certifies nothing where it does not hold.
+:func:`krawczyk` checks that environment and certifies nothing where it does not hold, nor
+for eps <= 0 (the argument needs r > 0: with r < 0 the terms |E| r and Jr r change sign).
 """
 
 from __future__ import annotations
@@ -125,8 +129,10 @@ def krawczyk(system: System, x: np.ndarray, eps: float, chunk: int = CHUNK,
     """Rows of ``x`` (K, n) proven to hold the unique root of ``system`` in their box (K,).
 
     The box of row k is [x_k - r_k, x_k + r_k], r = ``eps * system.variable_scale(x)``.
-    Rows with a NaN/inf, or where the test fails, come out False; nothing raises.
-    ``threads`` runs the chunks on a thread pool (no faster on the 2-core machines measured).
+    Rows with a NaN/inf, or where the test fails, come out False, and every row for eps <= 0
+    (or NaN); nothing raises. ``threads`` runs the chunks on a thread pool (no faster on the
+    2-core machines measured: numpy's calls on chunk-sized rows are too short to release the
+    GIL for long).
     """
     x = np.asarray(x, dtype=float)
     K, n = x.shape
@@ -137,15 +143,18 @@ def krawczyk(system: System, x: np.ndarray, eps: float, chunk: int = CHUNK,
         warnings.warn("floating-point environment is not round-to-nearest with gradual underflow: "
                       "nothing is certified", RuntimeWarning, stacklevel=2)
         return out
+    if not eps > 0:  # no box: a negative radius would flip the signs the bound relies on
+        return out
     parts = _structured_parts(system)
     if parts is None:
         return _krawczyk_dense(system, x, eps)
     with np.errstate(all="ignore"):
-        r = eps * system.variable_scale(x)
+        scale = system.variable_scale(x)
 
     def run(rows: slice) -> None:
         with np.errstate(all="ignore"):  # errstate is thread-local
-            R = _batch_last(r[rows])
+            R = _batch_last(scale[rows])
+            R *= eps  # r = eps * scale, on the chunk's copy
             out[rows] = _test(parts(system, rows, _batch_last(x[rows]), R), R)
 
     chunks = [slice(i, min(i + chunk, K)) for i in range(0, K, chunk)]
@@ -239,7 +248,7 @@ def _ik_parts(system: IKSystem, rows, X, R, point: bool = True) -> _Parts:
     nT = _batch_last(np.swapaxes(system.n[rows], 1, 2))  # (ph, N, k)
     w, EA, MG = _material(system, rows)
     L0, Fx, Fz = X[:N], X[N:2 * N], X[2 * N:]
-    box = Ball(L0, R[:N]), Ball(Fx, R[N:2 * N]), Ball(Fz, R[2 * N:])
+    box = Ball.box(L0, R[:N]), Ball.box(Fx, R[N:2 * N]), Ball.box(Fz, R[2 * N:])
     if point:
         rh, rv = cable.residual(Ball(L0), Ball(Fx), Ball(Fz), h, v, w, EA)
         eq_h, eq_v = _dot_exact(Fx, nT), Ball(Fz).sum(axis=0) + MG
@@ -278,7 +287,7 @@ def _dk_parts(system: DKSystem, rows, X, R, point: bool = True) -> _Parts:
         vb = Ball(pose[ph], None if rad is None else rad[ph]) - Az[:, None]
         return hb, diff / hb, vb
 
-    fxb, fzb = Ball(Fx, R[p:p + N]), Ball(Fz, R[p + N:])
+    fxb, fzb = Ball.box(Fx, R[p:p + N]), Ball.box(Fz, R[p + N:])
     h1, n1, v1 = geometry(R[:p])
     if point:
         h0, n0, v0 = geometry(None)
@@ -360,13 +369,15 @@ def _test(parts: _Parts, r: np.ndarray) -> np.ndarray:
     Rows that fail with a large |I - Y Jm| r are tried again with Y from LAPACK.
     """
     k = r.shape[1]
-    T, c, factors, w_dense = _left_side(parts, r)
+    T, c, mags, w_dense = _left_side(parts, r)
     T *= SAFE
     T += TINY
     ok = np.all(T < r, axis=0)
-    if not max(max(a.max(), -a.min()) for a in factors) < BIG:  # also NaN
-        for a in factors:
-            ok &= np.max(np.abs(a).reshape(-1, k), axis=0) < BIG
+    if not max(a.max() for a in mags) < BIG:  # also NaN
+        for a in mags:
+            ok &= np.max(a.reshape(-1, k), axis=0) < BIG
+    if ok.all():
+        return ok
     c /= r
     retry = ~ok & ~(np.max(c, axis=0) <= 1e-6)  # also a NaN: e.g. an exactly singular 2x2 block
     if retry.any():
@@ -378,16 +389,17 @@ def _test(parts: _Parts, r: np.ndarray) -> np.ndarray:
 
 def _left_side(parts: _Parts, r: np.ndarray):
     """T = |y| + c + Yt w + Ybar w2 (n, k) (module docstring; SAFE and TINY not applied), the
-    preconditioner's share c (n, k), the factors to check below BIG, and w + w2 >= fr +
+    preconditioner's share c (n, k), magnitudes (..., k) whose entries are those of |Yh|,
+    |Gx|, |Gz|, |P|, |Q|, |R|, |S|, r and w (to check below BIG), and w + w2 >= fr +
     g |fm| + (Jr + g |Jm|) r (n, k)."""
     n, k = r.shape
     p = len(parts.Nx) + 1
     w, w2 = _radius_terms(parts, r, _gamma(n + p + 2), _gamma(p + 1))
     elim = _eliminate(parts)
     Yh = _head_rows(parts, elim)
-    T, c = _bound(parts, Yh, elim, w, w2, r)
+    T, c, mags = _bound(parts, Yh, elim, w, w2, r)
     w2 += w
-    return T, c, (Yh, elim.Gx, elim.Gz, *elim.PQRS, r, w), w2
+    return T, c, mags + [r, w], w2
 
 
 def _radius_terms(parts: _Parts, r: np.ndarray, g: float, gY: float) -> tuple[np.ndarray, np.ndarray]:
@@ -396,7 +408,7 @@ def _radius_terms(parts: _Parts, r: np.ndarray, g: float, gY: float) -> tuple[np
     a = np.abs(parts.fm)
     for blk in parts.blocks:
         if isinstance(blk.q, Ball):
-            _add_product(a, blk, np.abs(blk.q.m), r)
+            _add_product(a, blk, blk.q.mag(), r)
             if blk.q.r is not None:
                 _add_product(w, blk, blk.q.r, r)
         else:
@@ -424,22 +436,33 @@ def _eliminate(parts: _Parts) -> _Elimination:
     within gamma_2 |D| |Jm| whatever P, Q, R, S are (module docstring)."""
     PQRS = _cable_inverses(*parts.cable)
     P, Q, R, S = (a if parts.Hh.ndim == 2 else a[:, None] for a in PQRS)
-    Gx = P * parts.Hh
-    Gx += Q * parts.Hv
-    Gz = R * parts.Hh
-    Gz += S * parts.Hv
+    Gx = _sum2(P, parts.Hh, Q, parts.Hv)
+    Gz = _sum2(R, parts.Hh, S, parts.Hv)
     return _Elimination(PQRS, np.negative(Gx, out=Gx), np.negative(Gz, out=Gz))
+
+
+def _sum2(a, x, b, y) -> np.ndarray:
+    """fl(fl(a x) + fl(b y)) (a fresh array)."""
+    s = a * x
+    s += b * y
+    return s
 
 
 def _cable_inverses(b, c, e, f) -> tuple[np.ndarray, ...]:
     """[P Q; R S] ~ [b c; e f]^-1 (N, k) by the adjugate (any floats keep the test rigorous)."""
-    idet = 1.0 / (b * f - c * e)
-    return f * idet, -c * idet, -e * idet, b * idet
+    det = b * f
+    det -= c * e
+    idet = np.divide(1.0, det, out=det)
+    P, S = f * idet, b * idet
+    Q, R = c * idet, e * idet
+    return P, np.negative(Q, out=Q), np.negative(R, out=R), S
 
 
-def _gmul(Gc: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Gc v (N, k) for v (p, k), Gc = Gx or Gz: (N, k) (diagonal, p = N) or (N, p, k)."""
-    return Gc * v if Gc.ndim == 2 else np.einsum("ilk,lk->ik", Gc, v)
+def _gmul(Gc: np.ndarray, v: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Gc v (N, k) into ``out`` for v (p, k), Gc = Gx or Gz: (N, k) (diagonal, p = N) or (N, p, k)."""
+    if Gc.ndim == 2:
+        return np.multiply(Gc, v, out=out)
+    return np.einsum("ilk,lk->ik", Gc, v, out=out)
 
 
 def _head_rows(parts: _Parts, elim: _Elimination) -> np.ndarray:
@@ -465,26 +488,41 @@ def _head_rows(parts: _Parts, elim: _Elimination) -> np.ndarray:
     if parts.E0 is not None:
         A[:ph, :ph] += parts.E0
     W = _inv_small(A)
-    M = np.empty((p, 2 * N, k))
-    np.multiply(Nx, -P, out=M[:ph, :N])
-    np.multiply(Nx, -Q, out=M[:ph, N:])
-    np.negative(R, out=M[ph, :N])
-    np.negative(S, out=M[ph, N:])
     Yh = np.empty((p, p + 2 * N, k))
-    np.einsum("ijk,jlk->ilk", W, M, out=Yh[:, :2 * N])
     Yh[:, 2 * N:] = W
+    np.negative(W, out=W)
+    Mn = np.empty((p, 2 * N, k))  # -M
+    np.multiply(Nx, P, out=Mn[:ph, :N])
+    np.multiply(Nx, Q, out=Mn[:ph, N:])
+    Mn[ph, :N], Mn[ph, N:] = R, S
+    np.einsum("ijk,jlk->ilk", W, Mn, out=Yh[:, :2 * N])  # (-W)(-M)
     return Yh
 
 
 def _inv_small(A: np.ndarray) -> np.ndarray:
-    """Approximate inverses of (m, m, k) float matrices, m = 2, 3, by the adjugate."""
+    """Approximate inverses (a fresh array) of (m, m, k) float matrices, m = 2, 3: the
+    adjugate times 1/det."""
+    W = np.empty(A.shape)
     if A.shape[0] == 2:
         (a, b), (c, d) = A
-        return np.stack([d, -b, -c, a]).reshape(A.shape) / (a * d - b * c)
-    i1, i2 = np.array([1, 2, 0]), np.array([2, 0, 1])
-    cof = A[i1[:, None], i1] * A[i2[:, None], i2] - A[i1[:, None], i2] * A[i2[:, None], i1]
-    det = A[0, 0] * cof[0, 0] + A[0, 1] * cof[0, 1] + A[0, 2] * cof[0, 2]
-    return np.swapaxes(cof, 0, 1) / det
+        W[0, 0], W[1, 1] = d, a
+        np.negative(b, out=W[0, 1])
+        np.negative(c, out=W[1, 0])
+        det = a * d
+        det -= b * c
+    else:
+        t = np.empty(A.shape[2:])
+        for i in range(3):
+            i1, i2 = (i + 1) % 3, (i + 2) % 3
+            for j in range(3):
+                j1, j2 = (j + 1) % 3, (j + 2) % 3
+                o = np.multiply(A[j1, i1], A[j2, i2], out=W[i, j])  # the cofactor of A[j, i]
+                o -= np.multiply(A[j1, i2], A[j2, i1], out=t)
+        det = A[0, 0] * W[0, 0]
+        for j in (1, 2):
+            det += np.multiply(A[0, j], W[j, 0], out=t)
+    W *= np.divide(1.0, det, out=det)
+    return W
 
 
 def _product(Yh: np.ndarray, blocks: list[_Block]) -> np.ndarray:
@@ -492,10 +530,11 @@ def _product(Yh: np.ndarray, blocks: list[_Block]) -> np.ndarray:
     (The blocks' column ranges are equal or disjoint: the first term of a range is stored.)"""
     n = Yh.shape[1]
     E = np.empty(Yh.shape)
+    tmp = None
     fresh = [True] * n
     for blk in blocks:
         m = blk.q.m if isinstance(blk.q, Ball) else blk.q
-        Yr, out = Yh[:, blk.rows], E[:, blk.cols]
+        Yr, dst = Yh[:, blk.rows], E[:, blk.cols]
         if blk.diag:
             terms = [(Yr, m)]
         elif np.ndim(m) == 0:  # +-1: exact products
@@ -504,21 +543,27 @@ def _product(Yh: np.ndarray, blocks: list[_Block]) -> np.ndarray:
             terms = [(Yr[:, j, None], m[j]) for j in range(len(m))]
         for y, q in terms:
             if fresh[blk.cols.start]:
-                np.multiply(y, q, out=out)
+                np.multiply(y, q, out=dst)
                 fresh[blk.cols] = [False] * (blk.cols.stop - blk.cols.start)
+            elif np.ndim(q) == 0 and abs(q) == 1.0:
+                (np.add if q > 0 else np.subtract)(dst, y, out=dst)
             else:
-                out += y * q
+                if tmp is None or tmp.shape != dst.shape:
+                    tmp = np.empty(dst.shape)
+                dst += np.multiply(y, q, out=tmp)
     for c in np.flatnonzero(fresh):
         E[:, c] = 0.0
     return E
 
 
-def _y_terms(Yh: np.ndarray, elim: _Elimination, w: np.ndarray, w2: np.ndarray) -> np.ndarray:
-    """Yt w + Ybar w2 (n, k), Yt the magnitudes of fl(Y) = [Yh; fl(Gx Yh + Dx); fl(Gz Yh + Dz)]."""
-    return (_y_terms_dense if elim.Gx.ndim == 3 else _y_terms_diagonal)(Yh, elim, w, w2)
+def _y_terms(Yh: np.ndarray, elim: _Elimination, absG, absD, w: np.ndarray, w2: np.ndarray, A: np.ndarray):
+    """Yt w + Ybar w2 (n, k), Yt the magnitudes of fl(Y) = [Yh; fl(Gx Yh + Dx); fl(Gz Yh + Dz)],
+    and magnitude arrays holding every entry of |Yh|. ``absG``, ``absD``: |Gx|, |Gz| and |P|,
+    |Q|, |R|, |S|; ``A`` = |Yh| (overwritten)."""
+    return (_y_terms_dense if elim.Gx.ndim == 3 else _y_terms_diagonal)(Yh, elim, absG, absD, w, w2, A)
 
 
-def _y_terms_dense(Yh: np.ndarray, elim: _Elimination, w: np.ndarray, w2: np.ndarray) -> np.ndarray:
+def _y_terms_dense(Yh: np.ndarray, elim: _Elimination, absG, absD, w, w2, A):
     """For Gx, Gz (N, p, k): fl(Gx Yh + Dx), fl(Gz Yh + Dz) formed ((p + 1)-term sums)."""
     PQRS, Gx, Gz = elim
     p, n, k = Yh.shape
@@ -528,14 +573,13 @@ def _y_terms_dense(Yh: np.ndarray, elim: _Elimination, w: np.ndarray, w2: np.nda
     for i, d in enumerate(PQRS):  # Dx = [diag P, diag Q, 0], Dz = [diag R, diag S, 0]
         start = (i // 2) * N * n + (i % 2) * N
         flat[start:start + N * (n + 1):n + 1] += d
-    A = np.abs(Yh)
-    out = _rows(np.abs(Gx), np.abs(Gz), _dot(A, w2), [np.abs(d) for d in PQRS], w2[:N], w2[N:2 * N])
+    out = _rows(*absG, _dot(A, w2), absD, w2[:N], w2[N:2 * N])
     out[:p] += _dot(A, w)
     out[p:] += _dot(np.abs(Y, out=Y), w)
-    return out
+    return out, [A]
 
 
-def _y_terms_diagonal(Yh: np.ndarray, elim: _Elimination, w: np.ndarray, w2: np.ndarray) -> np.ndarray:
+def _y_terms_diagonal(Yh: np.ndarray, elim: _Elimination, absG, absD, w, w2, A):
     """For diagonal Gx, Gz (N, k) (IK, p = N): Y's entry (Fx_i, c) is the single product
     Gx_i Yh_ic, |Gx_i| |Yh_ic| exactly (there Yt = Ybar = |Y|), but in the cable's own columns
     r_h_i, r_v_i, where P_i, Q_i add: only those are formed (likewise for Fz_i with R_i, S_i)."""
@@ -543,29 +587,31 @@ def _y_terms_diagonal(Yh: np.ndarray, elim: _Elimination, w: np.ndarray, w2: np.
     p, n, k = Yh.shape
     own = slice(0, p * n, n + 1), slice(p, p * n, n + 1)  # Yh's entries (i, r_h_i), (i, r_v_i)
     both = w + w2
-    A = np.abs(Yh)
-    Y_own = [Yh.reshape(p * n, k)[s] for s in own]
+    flat, Aflat = Yh.reshape(p * n, k), A.reshape(p * n, k)
+    y_own = [flat[s] for s in own]
+    a_own = [Aflat[s].copy() for s in own]
     for s in own:
-        A.reshape(p * n, k)[s] = 0.0
+        Aflat[s] = 0.0
     rest = _dot(A, both)  # |Yh| (w + w2) over the other columns
     out = np.empty((n, k))
+    t = np.empty((p, k))
     out[:p] = rest
-    for y, b in zip(Y_own, (both[:p], both[p:2 * p])):
-        out[:p] += np.abs(y) * b
-    for Gc, D, o in ((Gx, PQRS[:2], out[p:2 * p]), (Gz, PQRS[2:], out[2 * p:])):
-        absG = np.abs(Gc)
-        np.multiply(absG, rest, out=o)
-        for y, d, wc, w2c in zip(Y_own, D, (w[:p], w[p:2 * p]), (w2[:p], w2[p:2 * p])):
-            t = Gc * y
+    for a, b in zip(a_own, (both[:p], both[p:2 * p])):
+        out[:p] += np.multiply(a, b, out=t)
+    for Gc, aG, D, aD, o in ((Gx, absG[0], PQRS[:2], absD[:2], out[p:2 * p]),
+                             (Gz, absG[1], PQRS[2:], absD[2:], out[2 * p:])):
+        np.multiply(aG, rest, out=o)
+        for y, ay, d, ad, wc, w2c in zip(y_own, a_own, D, aD, (w[:p], w[p:2 * p]), (w2[:p], w2[p:2 * p])):
+            np.multiply(Gc, y, out=t)
             t += d
             np.abs(t, out=t)
             t *= wc  # Yt
             o += t
-            t = absG * np.abs(y)
-            t += np.abs(d)
+            np.multiply(aG, ay, out=t)
+            t += ad
             t *= w2c  # Ybar
             o += t
-    return out
+    return out, [A, *a_own]
 
 
 def _dot(A: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -580,32 +626,46 @@ def _rows(Gx, Gz, vH, coef, s, t) -> np.ndarray:
     N = len(s)
     out = np.empty((p + 2 * N, k))
     out[:p] = vH
+    tmp = np.empty((N, k))
     for Gc, a, b, o in ((Gx, coef[0], coef[1], out[p:p + N]), (Gz, coef[2], coef[3], out[p + N:])):
-        o[...] = _gmul(Gc, vH)
-        o += a * s
-        o += b * t
+        _gmul(Gc, vH, o)
+        o += np.multiply(a, s, out=tmp)
+        o += np.multiply(b, t, out=tmp)
     return out
 
 
-def _bound(parts: _Parts, Yh, elim: _Elimination, w, w2, r) -> tuple[np.ndarray, np.ndarray]:
-    """T = |y| + c + Yt w + Ybar w2 (n, k) and the preconditioner's share c (n, k) (module
-    docstring)."""
+def _beta_mags(cable, PQRS) -> list[np.ndarray]:
+    """|bxx|, |bxz|, |bzx|, |bzz| (N, k): bxx = fl(fl(P b + Q e) - 1), bxz = fl(P c + Q f),
+    bzx = fl(R b + S e), bzz = fl(fl(R c + S f) - 1)."""
+    b, c, e, f = cable
+    P, Q, R, S = PQRS
+    out = []
+    for (x, y), (s, t), one in (((P, Q), (b, e), True), ((P, Q), (c, f), False),
+                                ((R, S), (b, e), False), ((R, S), (c, f), True)):
+        m = _sum2(x, s, y, t)
+        if one:
+            m -= 1.0
+        out.append(np.abs(m, out=m))
+    return out
+
+
+def _bound(parts: _Parts, Yh, elim: _Elimination, w, w2, r):
+    """T = |y| + c + Yt w + Ybar w2 (n, k), the preconditioner's share c (n, k) (module
+    docstring) and the magnitudes of Yh, Gx, Gz, P, Q, R, S (arrays (..., k))."""
     PQRS, Gx, Gz = elim
     p, n, k = Yh.shape
     N = (n - p) // 2
     h, v, X, Z = slice(0, N), slice(N, 2 * N), slice(p, p + N), slice(p + N, n)
-    E = _product(Yh, parts.blocks)
-    E.reshape(p * n, k)[:(n + 1) * p:n + 1] -= 1.0  # fl(Yh Jm - [I 0 0])
-    b, c, e, f = parts.cable
-    P, Q, R, S = PQRS
-    beta = (P * b + Q * e - 1.0, P * c + Q * f, R * b + S * e, R * c + S * f - 1.0)
-    absG = np.abs(Gx), np.abs(Gz)
+    absG, absD = [np.abs(Gx), np.abs(Gz)], [np.abs(d) for d in PQRS]
     T = _rows(Gx, Gz, _dot(Yh, parts.fm), PQRS, parts.fm[h], parts.fm[v])
     np.abs(T, out=T)
-    share = _rows(*absG, _dot(np.abs(E, out=E), r), [np.abs(a) for a in beta], r[X], r[Z])
+    E = _product(Yh, parts.blocks)
+    E.reshape(p * n, k)[:(n + 1) * p:n + 1] -= 1.0  # fl(Yh Jm - [I 0 0])
+    share = _rows(*absG, _dot(np.abs(E, out=E), r), _beta_mags(parts.cable, PQRS), r[X], r[Z])
     T += share
-    T += _y_terms(Yh, elim, w, w2)
-    return T, share
+    yt, mags = _y_terms(Yh, elim, absG, absD, w, w2, np.abs(Yh, out=E))
+    T += yt
+    return T, share, mags + absG + absD
 
 
 def _dense_bound(Y, Jm, fm, w, r) -> np.ndarray:

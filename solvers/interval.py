@@ -11,6 +11,8 @@ Only what :mod:`solvers.cable` and :mod:`solvers.systems` need is implemented.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["Interval", "Ball", "concatenate"]
@@ -23,6 +25,11 @@ U = 2.0 ** -53
 PHI = 1.0 + 2.0 ** -47
 ETA = 2.0 ** -1071
 _UPHI = U * PHI  # exact: 2^-53 + 2^-100
+#: a ball whose radii are at least RHO_MIN |m| (a relative floor, :class:`Ball`) folds the
+#: rounding error of each operation into the final factor PHI_FAST instead of adding u|c|
+RHO_MIN = 2.0 ** -40
+PHI_FAST = 1.0 + 2.0 ** -9
+_SHRINK = 1.0 - 2.0 ** -40  # (1 + u)^-k for every k <= 2^12
 #: assumed worst error of numpy's float64 arcsinh, in ulps: numpy's own accuracy tests assert
 #: 1 ulp (glibc documents 2); tests/test_certify.py checks 2 on samples
 ASINH_ULPS = 4
@@ -163,15 +170,42 @@ class Ball:
     infinite radius, and a NaN propagates; both mean "no information" and fail every test
     that looks at the ball.
 
+    A ball also knows (``pos``) when its midpoints are all > 0, +0 or NaN (never -0.0), so
+    that m is ``np.abs(m)`` (NaN stays NaN): the results of squares, and of sums, products,
+    quotients, square roots, asinh and ``where`` of such balls and of scalars >= +0 (IEEE
+    754: +0 + +0 = +0 in round to nearest, the sign of a product or quotient is the exclusive
+    or of the signs, sqrt(+0) = +0, asinh(+0) = +0). Their |m| (:meth:`mag`) costs nothing:
+    the radius formulas, and the rounding error u|c| of a nonnegative result, use m itself.
+    Balls made by the constructor are not marked.
+
+    Relative floor. A ball made by :meth:`box` carries ``rho`` > 0 with r >= rho |m| in every
+    element (0: nothing known). An operation's propagated radius P (its radius formula without
+    the rounding term) is then at least rho' |c| - 2 rho' 2^-1075 for the rho' below (S = 1 -
+    2^-40 <= (1 + u)^-k for k <= 2^12 absorbs the roundings of |c| against the exact result):
+
+    - x y: P >= ra |b| + |a| rb >= (rho_a + rho_b) |a b|, rho' = (rho_a + rho_b) S (an exact
+      operand: rho 0); x x: 2 rho S; x / y: ar/d >= rho_a |a/b| and |c| rb/d >= rho_b |c|
+      (d <= |mb|), rho' = (rho_a + rho_b) S;
+    - x +- y (both balls): P = ra + rb >= min(rho_a, rho_b)(|a| + |b|), rho' = min S (with an
+      exact operand: 0); a sum of n <= 8 terms alike; ``where``: the min of the branches;
+    - sqrt: P >= r / (2 sqrt(m)) >= (rho / 2) sqrt(m), rho' = rho S / 2; asinh: P >= rho
+      min(|m|, 1) >= rho |asinh(m)| / 711 (|asinh| < 711 on floats), rho' = rho S / 711.
+
+    Where rho' >= RHO_MIN = 2^-40, the rounding term (u|c|, at most 8 u|c| for asinh, n u
+    sum|m| for a sum) is below 2^-10 P + 2^-13 2^-1074, so r' = fl(fl(P) PHI_FAST) + ETA,
+    PHI_FAST = 1 + 2^-9, covers P, that term and the roundings and underflows of P's few
+    products (the ETA), and keeps r' >= rho' |c|. rho is capped at 1.
+
     ``r`` may carry extra *leading* axes that ``m`` lacks (``r.shape == lead + m.shape``):
     several radii around the same midpoints in one pass.
     Only what :mod:`solvers.cable` needs is implemented: ``+ - * /`` with balls and floats
     (plain floats and arrays are exact), ``sqrt`` and ``arcsinh`` (monotonic; bounded through
-    their derivative), ``mid``, ``where``, indexing and ``sum``.
+    their derivative), ``mid``, ``where``, indexing and ``sum``. Balls are values: their
+    arrays are never written to.
     """
 
     __array_priority__ = 1000
-    __slots__ = ("m", "r")
+    __slots__ = ("m", "r", "pos", "rho")
 
     def __init__(self, m, r=None):
         self.m = np.asarray(m, dtype=float)
@@ -180,6 +214,20 @@ class Ball:
             if r.ndim < self.m.ndim or r.shape[r.ndim - self.m.ndim:] != self.m.shape:
                 r = np.broadcast_to(r, np.broadcast_shapes(r.shape, self.m.shape))
         self.r = r
+        self.pos = False  # not known to be nonnegative
+        self.rho = 0.0  # no relative floor known
+
+    @classmethod
+    def box(cls, m, r) -> "Ball":
+        """The ball <m, r> with its relative floor rho = min r/|m| (one pass; rows that are
+        NaN are skipped: they only ever carry their own NaN)."""
+        b = cls(m, r)
+        with np.errstate(all="ignore"):
+            q = np.divide(b.r, np.abs(b.m))
+            floor = np.fmin.reduce(q, axis=None) if q.size else np.nan  # NaN only if all are
+        # fl(r/|m|) <= (1 + u) r/|m|: one more (1 - 2^-50) and its rounding stay below r/|m|
+        b.rho = min(float(floor) * (1.0 - 2.0 ** -50), 1.0) if floor > 0 else 0.0
+        return b
 
     @property
     def shape(self):
@@ -192,6 +240,10 @@ class Ball:
     def mid(self) -> np.ndarray:
         return self.m
 
+    def mag(self) -> np.ndarray:
+        """``np.abs(m)`` (``m`` itself for a nonnegative ball: read only)."""
+        return self.m if self.pos else np.abs(self.m)
+
     def lo(self) -> np.ndarray:
         """Lower bounds of the balls, rounded outward."""
         return np.nextafter(self.m - self.rad(), -_INF)
@@ -202,98 +254,101 @@ class Ball:
 
     def __getitem__(self, idx) -> "Ball":
         """Indexing of the midpoints (balls without extra leading radius axes)."""
-        if self.r is None:
-            return _ball(self.m[idx], None)
-        return _ball(self.m[idx], np.broadcast_to(self.r, self.m.shape)[idx])
+        r = None if self.r is None else np.broadcast_to(self.r, self.m.shape)[idx]
+        return _ball(self.m[idx], r, self.pos, self.rho)
 
     def sum(self, axis: int) -> "Ball":
         """Sum along ``axis`` (no extra leading radius axes):
         |fl(sum m) - sum m| <= gamma_{n-1} sum |m| <= n u sum |m| in any order."""
         n = self.m.shape[axis]
-        m = np.moveaxis(self.m, axis, 0)
-        c = _add_slices(m)  # short axes: explicit adds beat numpy's reduction machinery
-        t = _add_slices(np.abs(m))
+        c = _add_slices(np.moveaxis(self.m, axis, 0))  # short axes: explicit adds beat numpy's reduction machinery
+        rho = self.rho * _SHRINK if n <= 8 else 0.0
+        if self.r is not None and rho >= RHO_MIN:
+            t = _add_slices(np.moveaxis(np.broadcast_to(self.r, self.m.shape), axis, 0))
+            return _ball(c, _fast(t), self.pos, rho)
+        t = c.copy() if self.pos else _add_slices(np.abs(np.moveaxis(self.m, axis, 0)))
         t *= n * U
         if self.r is not None:
             t += _add_slices(np.moveaxis(np.broadcast_to(self.r, self.m.shape), axis, 0))
         t *= PHI
         t += ETA
-        return _ball(c, t)
+        return _ball(c, t, self.pos)
 
     def where(self, cond, other) -> "Ball":
         """Elementwise choice (``cond`` is usually computed from midpoints: both branches must
-        then enclose the same function, as in :func:`solvers.cable._core`)."""
-        o = other if isinstance(other, Ball) else _ball(np.asarray(other, dtype=float), None)
-        m = np.where(cond, self.m, o.m)
+        then enclose the same function, as in :func:`solvers.cable._evaluate`)."""
+        o = other if isinstance(other, Ball) else Ball(other)
+        mask = _select_mask(cond)
+        m = _select(mask, self.m, o.m)
+        pos = self.pos and o.pos
         if self.r is None and o.r is None:
-            return _ball(m, None)
-        return _ball(m, np.where(cond, 0.0 if self.r is None else self.r, 0.0 if o.r is None else o.r))
+            return _ball(m, None, pos)
+        r = _select(mask, 0.0 if self.r is None else self.r, 0.0 if o.r is None else o.r)
+        return _ball(m, r, pos, min(self.rho, o.rho))
 
     def __repr__(self) -> str:
         return f"Ball(m={self.m!r}, r={self.r!r})"
 
     # -- arithmetic ---------------------------------------------------------------------
     def __neg__(self) -> "Ball":
-        return _ball(-self.m, self.r)
+        return _ball(-self.m, self.r, False, self.rho)
 
     def __add__(self, other) -> "Ball":
         if isinstance(other, Ball):
-            return _sum_like(self.m + other.m, self.r, other.r)
-        return _sum_like(self.m + other, self.r, None)
+            return _sum_like(self.m + other.m, self, other, self.pos and other.pos)
+        return _sum_like(self.m + other, self, None, self.pos and _nonneg(other))
 
     __radd__ = __add__
 
     def __sub__(self, other) -> "Ball":
         if isinstance(other, Ball):
-            return _sum_like(self.m - other.m, self.r, other.r)
-        return _sum_like(self.m - other, self.r, None)
+            return _sum_like(self.m - other.m, self, other)
+        return _sum_like(self.m - other, self, None)
 
     def __rsub__(self, other) -> "Ball":
-        return _sum_like(other - self.m, self.r, None)
+        return _sum_like(other - self.m, self, None)
 
     def __mul__(self, other) -> "Ball":
-        am, ar = self.m, self.r
-        if other is self:  # |y^2 - m^2| <= r (2|m| + r)
-            c = am * am
-            if ar is None:
-                return _ball(c, _exact_rad(c))
-            r = np.abs(am)
-            r *= 2.0
-            r = _inplace(np.add, r, ar)
-            return _ball(c, _fin(_inplace(np.multiply, r, ar), c))
+        if other is self:
+            return _square(self)
+        ar = self.r
         if isinstance(other, Ball):
-            bm, br = other.m, other.r
+            bm, br, bpos, brho = other.m, other.r, other.pos, other.rho
         else:
-            bm, br = other, None
-        c = am * bm
+            bm, br, bpos, brho = other, None, _nonneg(other), 0.0
+        c = self.m * bm
+        pos = self.pos and bpos
         if ar is None and br is None:
-            return _ball(c, _exact_rad(c))
+            return _ball(c, _exact_rad(c, pos), pos)
         if br is None:  # |x b - a b| <= ra |b|
-            r = _inplace(np.multiply, np.abs(bm), ar)
+            r = _scaled_mag(other, ar)
         elif ar is None:
-            r = _inplace(np.multiply, np.abs(am), br)
+            r = _scaled_mag(self, br)
         else:  # |x y - a b| <= ra (|b| + rb) + |a| rb
-            r = _inplace(np.multiply, _inplace(np.add, np.abs(bm), br), ar)
-            r = _inplace(np.add, r, _inplace(np.multiply, np.abs(am), br))
-        return _ball(c, _fin(r, c))
+            r = _inplace(np.multiply, _shifted_mag(other, br), ar)
+            r = _iadd(r, _scaled_mag(self, br))
+        rho = _floor(self.rho + brho)
+        return _ball(c, _fin(r, c, pos, rho), pos, rho)
 
     __rmul__ = __mul__
 
     def __truediv__(self, other) -> "Ball":
         if isinstance(other, Ball) and other.r is not None:
-            return _div(self.m, self.r, other)
-        bm = other.m if isinstance(other, Ball) else other
-        c = self.m / bm
+            return _div(self.m, self.r, self.pos, self.rho, other)
+        c = self.m / (other.m if isinstance(other, Ball) else other)
+        pos = self.pos and (other.pos if isinstance(other, Ball) else _nonneg(other))
         if self.r is None:
-            return _ball(c, _exact_rad(c))
-        r = np.abs(bm)
-        return _ball(c, _fin(_inplace(np.divide, r, self.r, reverse=True), c))
+            return _ball(c, _exact_rad(c, pos), pos)
+        r = _scaled_mag(other, self.r, np.divide)  # |x/b - a/b| <= ra/|b|
+        rho = _floor(self.rho)
+        return _ball(c, _fin(r, c, pos, rho), pos, rho)
 
     def __rtruediv__(self, other) -> "Ball":
         if self.r is not None:
-            return _div(other, None, self)
+            return _div(other, None, _nonneg(other), 0.0, self)
         c = other / self.m
-        return _ball(c, _exact_rad(c))
+        pos = self.pos and _nonneg(other)
+        return _ball(c, _exact_rad(c, pos), pos)
 
     # -- the ufuncs the cable model calls ----------------------------------------------
     def __array_ufunc__(self, ufunc, method, *inputs, **kwargs):
@@ -317,12 +372,44 @@ _BALL_OPS = {np.add: (Ball.__add__, Ball.__radd__), np.subtract: (Ball.__sub__, 
              np.true_divide: (Ball.__truediv__, Ball.__rtruediv__)}
 
 
-def _ball(m, r) -> Ball:
-    """Internal constructor (no checks: ``r`` is None or covers ``m``'s shape)."""
+def _ball(m, r, pos: bool = False, rho: float = 0.0) -> Ball:
+    """Internal constructor (no checks: ``r`` is None or covers ``m``'s shape; ``pos``: every
+    midpoint is +0, > 0 or NaN; ``rho``: r >= rho |m| everywhere)."""
     b = Ball.__new__(Ball)
     b.m = m
     b.r = r
+    b.pos = pos
+    b.rho = rho
     return b
+
+
+def _floor(rho: float) -> float:
+    """rho' = rho S, capped at 1 (see :class:`Ball`)."""
+    return min(rho * _SHRINK, 1.0)
+
+
+def _nonneg(x) -> bool:
+    """Whether an exact operand is a scalar >= +0 (arrays are not examined: False)."""
+    if isinstance(x, (float, int, np.floating, np.integer)):
+        return bool(x > 0 or (x == 0 and math.copysign(1.0, x) > 0))
+    return False
+
+
+def _scaled_mag(x, s, op=np.multiply) -> np.ndarray:
+    """|x| s (``op`` np.divide: s / |x|), a fresh array, for a ball or an exact operand."""
+    if isinstance(x, Ball):
+        a, own = (x.m, False) if x.pos else (np.abs(x.m), True)
+    else:
+        a, own = np.abs(x), np.ndim(x) > 0
+    reverse = op is np.divide
+    if own:
+        return _inplace(op, a, s, reverse)
+    return op(s, a) if reverse else op(a, s)
+
+
+def _shifted_mag(x: Ball, s, op=np.add) -> np.ndarray:
+    """|x| + s (``op`` np.subtract: |x| - s), a fresh array."""
+    return op(x.m, s) if x.pos else _inplace(op, np.abs(x.m), s)
 
 
 def concatenate(balls, axis: int = 0) -> Ball:
@@ -345,6 +432,20 @@ def _add_slices(a: np.ndarray) -> np.ndarray:
     return out
 
 
+def _select_mask(cond) -> np.ndarray:
+    """int64 -1 where ``cond``, 0 elsewhere: the bit mask of :func:`_select`."""
+    return np.negative(np.asarray(cond, dtype=bool), dtype=np.int64)
+
+
+def _select(mask: np.ndarray, a, b) -> np.ndarray:
+    """np.where(mask != 0, a, b) for floats, by their bits: b ^ ((a ^ b) & mask). Exact (any
+    float, NaN and -0.0 included) and branch free: np.where mispredicts on mixed conditions."""
+    ai, bi = (np.asarray(v, dtype=float).view(np.int64) for v in (a, b))
+    out = np.bitwise_and(np.bitwise_xor(ai, bi), mask)
+    out ^= bi
+    return out.view(float)
+
+
 def _inplace(op, r: np.ndarray, t, reverse: bool = False) -> np.ndarray:
     """op(r, t) (``reverse``: op(t, r)), in place in ``r`` (a fresh array) when t broadcasts
     to r's shape: numpy's fresh arrays cost as much as the operation on chunk-sized rows."""
@@ -359,60 +460,97 @@ def _iadd(r: np.ndarray, t: np.ndarray) -> np.ndarray:
     return _inplace(np.add, r, t)
 
 
-def _exact_rad(c: np.ndarray) -> np.ndarray:
+def _abs_times(c: np.ndarray, s: float, pos: bool) -> np.ndarray:
+    """|c| s (a fresh array); |c| = c for a nonnegative result."""
+    if pos:
+        return np.multiply(c, s)
+    t = np.abs(c)
+    t *= s
+    return t
+
+
+def _exact_rad(c: np.ndarray, pos: bool = False) -> np.ndarray:
     """Radius of one correctly rounded operation on exact operands: u|c| (+ underflow)."""
-    r = np.abs(c)
-    r *= _UPHI
+    r = _abs_times(c, _UPHI, pos)
     r += ETA
     return r
 
 
-def _sum_like(c, ar, br) -> Ball:
-    """Radius of a sum or difference ``c``: (ra + rb + fl(u PHI |c|)) PHI (no ETA needed:
-    fl(u PHI |c|) >= u|c| bounds the midpoint's error, subnormal or not)."""
-    t = np.abs(c)
-    t *= _UPHI
+def _fast(r: np.ndarray) -> np.ndarray:
+    """The radius from a propagated radius ``r`` (fresh) above RHO_MIN |c|: r PHI_FAST + ETA."""
+    r *= PHI_FAST
+    r += ETA
+    return r
+
+
+def _sum_like(c, a: Ball, b: Ball | None, pos: bool = False) -> Ball:
+    """Radius of a sum or difference ``c`` of ``a`` and ``b`` (None: an exact operand):
+    (ra + rb + fl(u PHI |c|)) PHI (no ETA needed: fl(u PHI |c|) >= u|c| bounds the midpoint's
+    error, subnormal or not), or fast (:class:`Ball`) (ra + rb) PHI_FAST + ETA."""
+    ar, br = a.r, None if b is None else b.r
+    rho = _floor(min(a.rho, b.rho)) if b is not None else 0.0
+    if ar is not None and br is not None and rho >= RHO_MIN:
+        return _ball(c, _fast(np.add(ar, br)), pos, rho)
+    t = _abs_times(c, _UPHI, pos)
     if ar is None and br is None:
-        return _ball(c, t)
-    for a in (ar, br):
-        if a is not None:
-            t = _iadd(t, a)
+        return _ball(c, t, pos)
+    for s in (ar, br):
+        if s is not None:
+            t = _iadd(t, s)
     t *= PHI
-    return _ball(c, t)
+    return _ball(c, t, pos)
 
 
-def _fin(r: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Radius after a product or quotient: (``r`` (fresh) + u|c|) PHI + ETA."""
-    t = np.abs(c)
-    t *= U
-    r = _iadd(r, t)
+def _fin(r: np.ndarray, c: np.ndarray, pos: bool = False, rho: float = 0.0) -> np.ndarray:
+    """Radius after a product or quotient: (``r`` (fresh) + u|c|) PHI + ETA, or fast (rho >=
+    RHO_MIN, :class:`Ball`) r PHI_FAST + ETA."""
+    if rho >= RHO_MIN:
+        return _fast(r)
+    r = _iadd(r, _abs_times(c, U, pos))
     r *= PHI
     r += ETA
     return r
 
 
-def _div(am, ar, b: Ball) -> Ball:
-    """<am, ar> / b (``ar`` None: exact numerator), b with a radius. For y in b and
-    d = |mb| - rb > 0, with c = fl(am/mb), |am/mb| <= |c| (1 + u) + 2^-1075:
+def _square(a: Ball) -> Ball:
+    """a * a: |y^2 - m^2| <= r (2|m| + r); the result is nonnegative."""
+    c = a.m * a.m
+    if a.r is None:
+        return _ball(c, _exact_rad(c, True), True)
+    r = _scaled_mag(a, 2.0)
+    r = _iadd(r, a.r)
+    rho = _floor(2.0 * a.rho)
+    return _ball(c, _fin(_inplace(np.multiply, r, a.r), c, True, rho), True, rho)
+
+
+def _div(am, ar, apos: bool, arho: float, b: Ball) -> Ball:
+    """<am, ar> / b (``ar`` None: exact numerator; ``apos``, ``arho``: the numerator's sign
+    and relative floor), b with a radius. For y in b and d = |mb| - rb > 0, with c =
+    fl(am/mb), |am/mb| <= |c| (1 + u) + 2^-1075:
 
         |x/y - c| <= ar/d + |am/mb| rb/d + |am/mb - c|  <=  (ar/d + (|c| + ETA)(q + u)) PHI + ETA,
 
-    q = fl(rb/d) (its underflow error is absorbed by the ETA q term). d <= 0 (a ball that
-    contains 0) gives q = inf or NaN, hence an infinite or NaN radius."""
+    q = fl(rb/d) (its underflow error is absorbed by the ETA q term); fast (:class:`Ball`):
+    (ar/d + (|c| + ETA) q) PHI_FAST + ETA. d <= 0 (a ball that contains 0) gives q = inf or
+    NaN, hence an infinite or NaN radius."""
     c = am / b.m
-    d = np.abs(b.m)
-    d = _inplace(np.subtract, d, b.r)
+    pos = apos and b.pos
+    rho = _floor(arho + b.rho)
+    d = _shifted_mag(b, b.r, np.subtract)
     np.maximum(d, 0.0, out=d)
     q = b.r / d
-    q += U
-    r = np.abs(c)
-    r += ETA
+    fast = rho >= RHO_MIN
+    if not fast:
+        q += U
+    r = np.add(c, ETA) if pos else _iadd(np.abs(c), ETA)
     r = _inplace(np.multiply, r, q)
     if ar is not None:
         r = _iadd(r, _inplace(np.divide, d, ar, reverse=True))  # ar / d
+    if fast:
+        return _ball(c, _fast(r), pos, rho)
     r *= PHI
     r += ETA
-    return _ball(c, r)
+    return _ball(c, r, pos)
 
 
 def _sqrt(a: Ball) -> Ball:
@@ -422,12 +560,13 @@ def _sqrt(a: Ball) -> Ball:
     rounded: |c - sqrt(m)| <= u c. m <= 0 gives a NaN or infinite radius (unless exact)."""
     c = np.sqrt(a.m)
     if a.r is None:
-        return _ball(c, _exact_rad(c))
+        return _ball(c, _exact_rad(c, a.pos), a.pos)
     t = a.m - a.r
     np.maximum(t, 0.0, out=t)
     np.sqrt(t, out=t)
     t += c
-    return _ball(c, _fin(_inplace(np.divide, t, a.r, reverse=True), c))
+    rho = _floor(0.5 * a.rho)
+    return _ball(c, _fin(_inplace(np.divide, t, a.r, reverse=True), c, a.pos, rho), a.pos, rho)
 
 
 def _asinh(a: Ball) -> Ball:
@@ -435,12 +574,18 @@ def _asinh(a: Ball) -> Ball:
     the midpoint errs by at most ASINH_ULPS ulps (<= 2 ASINH_ULPS u |c|, or that many
     subnormal ulps: <= 4 ETA)."""
     c = np.arcsinh(a.m)
-    e = np.abs(c)
-    e *= 2 * ASINH_ULPS * U
-    if a.r is not None:
-        t = _inplace(np.subtract, np.abs(a.m), a.r)
+    rho = _floor(a.rho / 711.0)
+    if a.r is None:
+        e = _abs_times(c, 2 * ASINH_ULPS * U, a.pos)
+    else:
+        t = _shifted_mag(a, a.r, np.subtract)
         np.maximum(t, 1.0, out=t)
-        e = _iadd(_inplace(np.divide, t, a.r, reverse=True), e)
+        t = _inplace(np.divide, t, a.r, reverse=True)
+        if rho >= RHO_MIN:
+            t *= PHI_FAST
+            t += 4 * ETA
+            return _ball(c, t, a.pos, rho)
+        e = _iadd(t, _abs_times(c, 2 * ASINH_ULPS * U, a.pos))
     e *= PHI
     e += 4 * ETA
-    return _ball(c, e)
+    return _ball(c, e, a.pos)

@@ -12,7 +12,7 @@ import pytest
 
 from solvers import load_cable, load_robot, solve_dk, solve_ik
 from solvers.certify import _fp_environment_ok, _krawczyk_dense, enclosures, krawczyk
-from solvers.interval import ASINH_ULPS, Ball, concatenate
+from solvers.interval import ASINH_ULPS, RHO_MIN, Ball, concatenate
 from solvers.systems import DKSystem, IKSystem
 
 from helpers import random_masses, random_poses
@@ -67,6 +67,17 @@ def test_perturbed_points_are_not_certified(robot_name, problem):
 def test_a_box_too_small_for_the_rounding_errors_is_not_certified(robot_name, problem):
     system, x = _roots(robot_name, problem)
     assert not krawczyk(system, x, 1e-17).any()
+
+
+@pytest.mark.parametrize("robot_name, problem", CASES)
+def test_no_positive_eps_no_certificate(robot_name, problem):
+    """eps <= 0 (or NaN) gives no box: a negative radius flips the signs of |E| r and Jr r in
+    the bound, which then passed on some rows, perturbed ones included (3-1 IK and DK, 2-1
+    IK: up to 11 of these 2500 at eps = -0.1)."""
+    system, x = _roots(robot_name, problem, 2500)
+    for eps in (-0.1, -1e-2, -1e-3, 0.0, np.nan):
+        assert not krawczyk(system, x, eps).any()
+        assert not krawczyk(system, x * (1 + 1e-3), eps).any()
 
 
 @pytest.mark.parametrize("robot_name, problem", CASES)
@@ -349,6 +360,126 @@ def test_ball_sums_where_and_concatenate():
     ref = np.sqrt(x * x + 1)
     assert np.all(_inside(ref, sq.m, sq.r[1]))
     assert np.all(sq.r[0] <= sq.r[1])
+
+
+def test_ball_where_selects_midpoints_and_radii_bit_for_bit():
+    """Ball.where selects by bits (branch free): NaN, -0.0, infinities and subnormals come
+    through unchanged, conditions broadcast, and so do extra leading radius axes."""
+    rng = np.random.default_rng(4)
+    special = [0.0, -0.0, np.inf, -np.inf, np.nan, 5e-324, -5e-324, -1.5, 2.0 ** 1000]
+    m1 = np.concatenate([special, rng.normal(size=391)]).reshape(4, 100)
+    m2 = rng.permutation(m1.ravel()).reshape(4, 100)
+    a, b = Ball(m1, rng.uniform(0, 1, m1.shape)), Ball(m2)
+    bits = lambda v: np.asarray(v, dtype=float).view(np.int64)
+    for cond in (rng.random(m1.shape) < 0.5, rng.random(100) < 0.5, np.ones(m1.shape, bool), False):
+        got = a.where(cond, b)
+        assert np.array_equal(bits(got.m), bits(np.where(cond, m1, m2)))
+        assert np.array_equal(bits(got.rad()), bits(np.where(cond, a.r, 0.0)))
+        assert np.array_equal(bits(b.where(cond, a).m), bits(np.where(cond, m2, m1)))
+    wide = rng.random((3, 4, 100)) < 0.5  # a condition wider than the balls
+    assert np.array_equal(bits(a.where(wide, b).m), bits(np.where(wide, m1, m2)))
+    two = Ball(m1, np.stack([a.r, 2 * a.r]))
+    got = two.where(wide[0], 1.0)
+    assert got.r.shape == (2, 4, 100)
+    assert np.array_equal(bits(got.r), bits(np.where(wide[0], two.r, 0.0)))
+
+
+def _nonnegative_cases(a, b, x, y):
+    """Ball expressions whose midpoints the arithmetic knows to be nonnegative, with their
+    long double references (a, b balls, x, y points inside them)."""
+    sa, sb = a * a, b * b
+    xx, yy = x * x, y * y
+    return [(sa, xx), (sa + sb, xx + yy), (sa * sb, xx * yy), (sa / (sb + 1.0), xx / (yy + 1)),
+            (np.sqrt(sa + sb), np.sqrt(xx + yy)), (np.arcsinh(sa), np.arcsinh(xx)), (sa * 2.0, 2 * xx),
+            (0.5 * sa, xx / 2), (sa / 3.0, xx / 3), (1.0 / (sb + 1.0), 1 / (yy + 1)), (sa + 0.0, xx),
+            ((sa * sb).sum(axis=1), (xx * yy).sum(axis=1)), (sa.where(x > 0, sb), np.where(x > 0, xx, yy)),
+            (sa[::2], xx[::2])]
+
+
+@needs_long_double
+@pytest.mark.parametrize("rel", [0.0, 1e-9, 0.3])
+def test_nonnegative_balls_are_marked_and_enclose_the_exact_results(rel):
+    """Squares and what is built from them with + * / sqrt asinh where sum: marked nonnegative
+    (so their cheaper radius formulas run), never with a -0.0 or negative midpoint, and still
+    enclosing the exact values; results that may be negative are not marked."""
+    rng = np.random.default_rng(8)
+    a, b = _random_ball(rng, (500, 4), rel=rel), _random_ball(rng, (500, 4), rel=rel)
+    a.m[:3] = [[0.0] * 4, [-0.0] * 4, [5e-324] * 4]  # zero and subnormal midpoints
+    with np.errstate(all="ignore"):  # 0/0 and x/0 in the rows of zeros
+        for _ in range(4):
+            x, y = _sample(rng, a), _sample(rng, b)
+            for k, (ball, ref) in enumerate(_nonnegative_cases(a, b, x, y)):
+                assert ball.pos, k
+                m = ball.m
+                assert np.all((m > 0) | ((m == 0) & ~np.signbit(m)) | np.isnan(m)), k
+                finite = np.isfinite(ball.rad())
+                assert np.all(_inside(ref[finite], m[finite], ball.rad()[finite])), k
+                if rel < 0.3:
+                    assert finite[3:].all(), k
+        sa = a * a
+        unmarked = (sa - sa, -sa, sa * -1.0, sa * -0.0, sa + (-0.0), sa * a, Ball(np.abs(a.m)), sa / a,
+                    np.sqrt(a * a - 0.0), np.sqrt(Ball(np.full(3, -0.0))), sa.where(a.m > 0, a))
+    assert not any(ball.pos for ball in unmarked)
+    assert np.signbit(unmarked[-2].m).all()  # sqrt(-0.0) = -0.0: why sqrt marks only marked arguments
+
+
+def test_a_box_knows_a_valid_relative_floor():
+    rng = np.random.default_rng(10)
+    m = rng.normal(size=(3, 1000)) * np.exp(rng.uniform(-30, 30, (3, 1000)))
+    r = np.abs(m) * rng.uniform(1e-9, 1e-3, m.shape)
+    m[0, :4], r[0, :4] = [0.0, -0.0, np.nan, 1.0], [1.0, 0.0, 1.0, np.nan]  # no constraint on the floor
+    b = Ball.box(m, r)
+    ok = np.isfinite(m) & np.isfinite(r) & (m != 0)
+    assert 0 < b.rho <= np.min(r[ok] / np.abs(m[ok]))
+    assert np.all(LD(1) * r[ok] >= LD(b.rho) * np.abs(LD(1) * m[ok]))
+    assert Ball.box(m, np.zeros_like(m)).rho == 0.0 and Ball(m, r).rho == 0.0
+
+
+@needs_long_double
+@pytest.mark.parametrize("rel", [RHO_MIN * 1e3, 1e-8, 1e-3, 0.3])
+def test_balls_with_a_relative_floor_enclose_the_exact_results(rel):
+    """Boxes with r >= rel |m| take the fast radius formulas (the rounding term folded into
+    PHI_FAST) in every operation below, as long as the floor stays above RHO_MIN; the results
+    still enclose the exact values, and keep a valid floor."""
+    rng = np.random.default_rng(12)
+    n = 3000
+
+    def box(positive=False):
+        mag = np.exp(rng.uniform(np.log(1e-6), np.log(1e6), n))
+        m = mag if positive else mag * rng.choice([-1.0, 1.0], n)
+        return Ball.box(m, np.abs(m) * rel * rng.uniform(1, 2, n))
+
+    a, b, bp = box(), box(), box(True)
+    fl = rng.uniform(-3, 3, n)
+    with np.errstate(all="ignore"):
+        for _ in range(4):
+            x, y, yp = _sample(rng, a), _sample(rng, b), _sample(rng, bp)
+            cases = [(a + b, x + y), (a - b, x - y), (a * b, x * y), (a * fl, x * fl), (a * a, x * x),
+                     (a / b, x / y), (a / fl, x / fl), (2.0 / b, 2 / y), (np.sqrt(bp), np.sqrt(yp)),
+                     (np.arcsinh(a), np.arcsinh(x)), (-a, -x), (a.where(fl > 0, b), np.where(fl > 0, x, y)),
+                     ((a * b + a * a) / (bp * b), (x * y + x * x) / (yp * y))]
+            two = Ball.box(np.stack([a.m, b.m], axis=1), np.stack([a.r, b.r], axis=1))
+            cases.append((two.sum(axis=1), x + y))
+            for k, (ball, ref) in enumerate(cases):
+                assert ball.rho >= RHO_MIN, k  # the fast formulas ran
+                finite = np.isfinite(ball.rad())
+                assert np.all(_inside(ref[finite], ball.m[finite], ball.rad()[finite])), k
+                assert np.all(LD(1) * ball.rad() >= LD(ball.rho) * np.abs(LD(1) * ball.m)), k
+                if rel < 0.3:
+                    assert finite.all(), k
+
+
+def test_the_small_inverses_invert():
+    """The adjugate inverses of the Schur systems (2 x 2 and 3 x 3, batch last)."""
+    import solvers.certify as certify
+
+    rng = np.random.default_rng(6)
+    for m in (2, 3):
+        A = rng.normal(size=(m, m, 1000)) + 3 * np.eye(m)[:, :, None]
+        W = certify._inv_small(A)
+        err = np.einsum("ijk,jlk->ilk", W, A) - np.eye(m)[:, :, None]
+        assert np.max(np.abs(err)) < 1e-12
+        assert np.allclose(np.moveaxis(W, -1, 0), np.linalg.inv(np.moveaxis(A, -1, 0)), rtol=1e-12, atol=1e-13)
 
 
 def test_numpy_arcsinh_is_as_accurate_as_assumed():
