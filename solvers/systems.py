@@ -55,7 +55,7 @@ def geometry(robot: Robot, pose):
     """
     if type(pose) is np.ndarray and len(pose) == 1:  # (intervals take the general path)
         try:
-            return _geometry1(robot, pose[0].tolist())
+            return tuple(np.array([a]) for a in _geometry1(robot, pose[0].tolist()))
         except ZeroDivisionError:  # h = 0: the arrays give its inf/NaN
             pass
     ph = robot.pose_dim - 1
@@ -70,9 +70,10 @@ def geometry(robot: Robot, pose):
     return h, n, v
 
 
-def _geometry1(robot: Robot, p: list[float]):
+def _geometry1(robot: Robot, p: list[float]) -> tuple[list, list, list]:
     """:func:`geometry` of one pose ``p`` on Python floats, the same operations (a numpy call
-    on a small array costs as much as ~20 float operations); raises ZeroDivisionError at h = 0."""
+    on a small array costs as much as ~20 float operations): lists h (N), n (N lists of ph)
+    and v (N); raises ZeroDivisionError at h = 0."""
     ph = len(p) - 1
     h, n, v = [], [], []
     for ax, ay, az in robot.anchors.tolist():
@@ -86,7 +87,7 @@ def _geometry1(robot: Robot, p: list[float]):
             n.append([dx / hi, dy / hi])
         h.append(hi)
         v.append(p[ph] - az)
-    return np.array([h]), np.array([n]), np.array([v])
+    return h, n, v
 
 
 def _mid_of(x):
@@ -758,7 +759,7 @@ class DKSystem(_CableSystem):
         ArithmeticError (a division by zero) where the arrays give inf/NaN."""
         N, ph = self.N, self.ph
         p = ph + 1
-        h, n, v = (a[0].tolist() for a in _geometry1(self.robot, u[:p]))  # n: N rows of ph
+        h, n, v = _geometry1(self.robot, u[:p])  # n: N rows of ph
         L0, Fx, Fz = self.L0[0].tolist(), u[p:p + N], u[p + N:]
         w, EA = float(self.w[0, 0]), float(self.EA[0, 0])
         r_h, r_v, ax, az, Px, Pz = [], [], [], [], [], []

@@ -133,7 +133,7 @@ def test_single_poses_on_floats_match_the_batch(robot_name):
     geo, forces = geometry(robot, pose), rigid_forces(robot, pose, M)
     for j in range(len(pose)):
         for one, rows in zip(_geometry1(robot, pose[j].tolist()), geo):
-            np.testing.assert_array_equal(one, rows[j:j + 1])
+            np.testing.assert_array_equal(one, rows[j])
         for one, rows in zip(_rigid_forces1(robot, pose[j].tolist(), M[j]), forces):
             np.testing.assert_array_equal(one, rows[j:j + 1])
     below = robot.pose_anchors[:1] - np.eye(robot.pose_dim)[-1]  # h = 0
