@@ -18,8 +18,8 @@ NO_INTERSECTION_DEPTH = 1e-3
 def rigid_forces(robot: Robot, pose: np.ndarray, M) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Chords rho (K, N) and straight-leg forces Fx, Fz (K, N) at poses (K, pose_dim) with
     load masses M (K,); one pose is computed on Python floats (:func:`_rigid_forces1`), with
-    the same bits. Rows whose legs do not span the space (B on an anchor or on a vertical
-    plane through two) give inf/NaN."""
+    the same bits. Rows whose legs do not span the space (B on an anchor, or level with the
+    anchors) give inf/NaN."""
     if len(pose) == 1:
         try:
             return _rigid_forces1(robot, pose[0].tolist(), float(np.reshape(M, -1)[0]))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["solve_small", "cramer2", "cramer3"]
+__all__ = ["solve_small", "cramer2", "cramer3", "matmul_rows"]
 
 
 def cramer2(a, bb, c, d, b0, b1):
@@ -25,6 +25,16 @@ def cramer3(a, bb, c, d, e, f, g, h, i, b0, b1, b2):
     x1 = co_b * b0 + (a * i - c * g) * b1 + (c * d - a * f) * b2
     x2 = co_c * b0 + (bb * g - a * h) * b1 + (a * e - bb * d) * b2
     return x0 / det, x1 / det, x2 / det
+
+
+def matmul_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a @ b`` for a (K, m) and b (m, d) with each row's products summed in order
+    (a_0 b_0 + a_1 b_1) + ...: the same bits whatever K (matmul's kernels round one row and
+    many rows differently)."""
+    out = a[:, :1] * b[0]
+    for i in range(1, a.shape[1]):
+        out += a[:, i:i + 1] * b[i]
+    return out
 
 
 #: m = 2, 3 systems of more rows are solved in chunks of this many (temporaries in cache)

@@ -142,7 +142,10 @@ def newton(system: System, x0: np.ndarray, options: NewtonOptions = NewtonOption
     iterations = np.zeros(K, dtype=np.int32)
     residual = np.full(K, np.inf)
     out = (x, status, iterations, residual)
-    if kernel is None:
+    measures1 = system.newton_measures1() if kernel is None and K == 1 else None
+    if measures1 is not None:
+        _newton_measured1(system, measures1, out, options)
+    elif kernel is None:
         _newton_generic(system, out, options, chunk, threads is not False)
     elif K <= SCALAR_MAX:
         for j in range(K):
@@ -165,7 +168,6 @@ def _newton_one(kernel, j: int, out, options: NewtonOptions, u: list | None = No
     inf/NaN) sends it through the batch path instead, which computes the same."""
     x, status, iterations, residual = out
     tol, eps, max_iter, interior = options.tol, options.eps, options.max_iter, options.interior
-    isfinite = math.isfinite
     start, last0 = u, last
     if interior is not None:
         bounded = bounded_rows(kernel.system.signs())  # a slice: the kernels' L0 and Fx rows
@@ -180,14 +182,8 @@ def _newton_one(kernel, j: int, out, options: NewtonOptions, u: list | None = No
             final = it == max_iter
             # after a step below eps, the residual alone (the same rn) usually ends it
             rn, du, dstep = kernel.step1(u, data, not (final or last < eps))
-            if not (isfinite(rn) and all(map(isfinite, u))):
-                code = _NONFINITE
-                break
-            if rn < tol and last < eps:
-                code = _CONVERGED
-                break
-            if final:
-                code = _MAX_ITER
+            code = _stop1(rn, u, last, final, tol, eps)
+            if code is not None:
                 break
             if du is None:
                 rn, du, dstep = kernel.step1(u, data)
@@ -366,8 +362,45 @@ def _newton_generic(system: System, out, options: NewtonOptions, chunk: int, thr
             active = kept[0] if len(kept) == 1 else np.concatenate(kept)
 
 
+def _stop1(rn: float, u: list, last: float, final: bool, tol: float, eps: float) -> int | None:
+    """Why Newton stops at the iterate u (floats) of scaled residual rn, reached by a step of
+    size ``last`` (None: it goes on)."""
+    if not (math.isfinite(rn) and all(map(math.isfinite, u))):
+        return _NONFINITE
+    if rn < tol and last < eps:
+        return _CONVERGED
+    return _MAX_ITER if final else None
+
+
+def _newton_measured1(system: System, measures1, out, options: NewtonOptions) -> None:
+    """The generic path's iterations for a one-problem system on Python floats, through its
+    :meth:`~solvers.systems.System.newton_measures1`: the same operations in the same order;
+    a division by zero (where arrays give inf/NaN) runs the generic path from the start instead."""
+    x, status, iterations, residual = out
+    tol, eps, max_iter, interior = options.tol, options.eps, options.max_iter, options.interior
+    bounded = bounded_rows(system.signs()) if interior is not None else None
+    u, last = x[0].tolist(), math.inf
+    try:
+        for it in range(max_iter + 1):
+            du, rn, step = measures1(u)
+            code = _stop1(rn, u, last, it == max_iter, tol, eps)
+            if code is not None:
+                break
+            last = step
+            if interior is not None:
+                du = _cut_step1(bounded, u, du, interior)
+            u = list(map(operator.add, u, du))
+    except ArithmeticError:
+        _newton_generic(system, out, options, CHUNK, False)
+        return
+    x[0] = u
+    status[0], iterations[0], residual[0] = code, it, rn
+
+
 def _cut_step1(bounded: slice, u: list, du: list, tau: float) -> list:
     """:func:`~solvers.systems.boundary_fraction` applied to one problem's step (floats, the
-    same operations); ``bounded``: the contiguous rows of :func:`~solvers.systems.bounded_rows`."""
-    m = -min(map(operator.truediv, du[bounded], u[bounded]))
-    return [d * (tau / m) for d in du] if m > tau else du
+    same operations, a NaN rate included); ``bounded``: the contiguous rows of
+    :func:`~solvers.systems.bounded_rows`."""
+    rates = list(map(operator.truediv, du[bounded], u[bounded]))
+    m = -min(rates)  # a NaN rate makes numpy's m NaN: no cut
+    return [d * (tau / m) for d in du] if m > tau and not any(map(math.isnan, rates)) else du

@@ -23,13 +23,14 @@ import functools
 import math
 import re
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
 from . import cable
 from .guesses import rigid_forces
 from .interval import Interval
-from .linalg import cramer2, cramer3, solve_small
+from .linalg import cramer2, cramer3, matmul_rows, solve_small
 from .robot import G, Robot
 from .validate import barycentric
 
@@ -181,6 +182,12 @@ class System:
         max |du| / variable scale (K,)."""
         du, r = self.newton_step(u)
         return du, self.scaled_residual(u, r), np.max(np.abs(du) / self.variable_scale(u), axis=1)
+
+    def newton_measures1(self) -> "Callable[[list[float]], tuple[list[float], float, float]] | None":
+        """For a one-problem system: :meth:`newton_measures` on Python floats, u (n floats) ->
+        (du (n floats), scaled residual, step size), raising ArithmeticError where the arrays
+        give inf/NaN; None where the system has none."""
+        return None
 
     def newton_kernel(self) -> "IKKernel | None":
         """A fused evaluation of Newton steps and of the convergence measures for
@@ -733,6 +740,9 @@ class DKSystem(_CableSystem):
         rn = np.max(np.abs(r) / self._residual_scale(np.sqrt(h * h + v * v), Fx, Fz), axis=1)
         return du, rn, np.max(np.abs(du) / self.variable_scale(u), axis=1)
 
+    def newton_measures1(self):
+        return self._measures1 if self.K == 1 else None
+
     def _measures1(self, u: list[float]) -> tuple[list[float], float, float]:
         """:meth:`newton_measures` of a one-problem batch on Python floats: u (n floats) ->
         du (n floats), the scaled residual and the step's size (the scales of
@@ -825,7 +835,7 @@ class DKSystem(_CableSystem):
             low = lam < POSE_MARGIN
             rest = np.where(low, 0.0, lam).sum(axis=1, keepdims=True)
             lam = np.where(low, POSE_MARGIN, lam * ((1 - POSE_MARGIN * low.sum(axis=1, keepdims=True)) / rest))
-            u[out, :ph] = lam @ self.robot.horizontal_anchors
+            u[out, :ph] = matmul_rows(lam, self.robot.horizontal_anchors)
             with np.errstate(all="ignore"):
                 _, Fx, Fz = rigid_forces(self.robot, u[out, :ph + 1], self.M[out])
             u[out, ph + 1:ph + 1 + N], u[out, ph + 1 + N:] = Fx, Fz

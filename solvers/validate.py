@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from .linalg import matmul_rows
 from .robot import Robot
 
 __all__ = ["validate_ik", "validate_dk", "barycentric"]
@@ -24,7 +25,7 @@ def barycentric(robot: Robot, xy: np.ndarray) -> np.ndarray:
     """Barycentric coordinates (K, N) of horizontal points (K, pose_dim - 1) in the anchor
     triangle (3-1) or segment (2-1)."""
     P, q = robot.barycentric_map
-    lam = xy @ P
+    lam = matmul_rows(xy, P)
     lam += q
     return lam
 
@@ -95,7 +96,9 @@ def _valid1_ik(robot: Robot, pose: np.ndarray, M: float) -> bool:
         xa = robot.anchors[:, 0].tolist()
         tol = PLANE_TOLERANCE * (max(xa) - min(xa))
         return xa[0] <= p[0] <= xa[1] and all(abs(p[0] - a) > tol for a in xa)
-    return min(barycentric(robot, pose[:, :2])[0].tolist()) > PLANE_TOLERANCE
+    P, q = robot.barycentric_map  # barycentric()'s operations on floats
+    x, y = p[0], p[1]
+    return min(x * a + y * b + c for a, b, c in zip(*P.tolist(), q.tolist())) > PLANE_TOLERANCE
 
 
 def validate_dk(robot: Robot, L0: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -160,3 +160,30 @@ def test_generic_dk_path_is_the_same_in_any_chunks(robot_name, options):
     assert len(set(whole.status.tolist())) >= 3 and len(set(whole.iterations.tolist())) > 5
     for field in ("x", "status", "iterations", "residual"):
         np.testing.assert_array_equal(getattr(parts, field), getattr(whole, field))
+
+
+@both_newtons
+@pytest.mark.parametrize("robot_name", ["cdpr21", "cdpr31"])
+def test_single_dk_problems_on_floats_match_the_batch(robot_name, options):
+    """A DK problem alone iterates on Python floats (System.newton_measures1) with the bits of
+    its row in a batch: converged, failed and non-finite rows, and rows whose floats divide by
+    zero (Fx = 0 for plain Newton), which take the arrays from the start."""
+    robot = load_robot(robot_name)
+    rng = np.random.default_rng(21)
+    pose, M = random_poses(robot, 80, rng), random_masses(robot, 80, rng)
+    N, p = robot.n_cables, robot.pose_dim
+    L0 = newton(make_system(robot, "ik", np.column_stack([pose, M])), rigid_ik(robot, pose, M)).x[:, :N]
+    L0[::7] *= 1.05  # some rows without an admissible root
+    system = make_system(robot, "dk", np.column_stack([L0, M]))
+    x0 = rigid_dk(robot, L0, M)
+    x0[3, p] = 0.0  # Fx_1 = 0: a division by zero on floats
+    x0[5, 0] = np.nan
+    batch = newton(system, x0, options)
+    assert {NewtonStatus.CONVERGED, NewtonStatus.NONFINITE} <= set(batch.status.tolist())
+    assert len(set(batch.status.tolist())) >= 3
+    for j in range(len(x0)):
+        one_system = system.take(np.array([j]))
+        assert one_system.newton_measures1() is not None
+        one = newton(one_system, x0[j:j + 1], options)
+        for field in ("x", "status", "iterations", "residual"):
+            np.testing.assert_array_equal(getattr(one, field)[0], getattr(batch, field)[j])
