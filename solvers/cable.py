@@ -50,9 +50,9 @@ def _mid(x):
     return x.mid() if hasattr(x, "mid") else x
 
 
-# Python floats take math.sqrt (correctly rounded like np.sqrt, and stays a Python float);
-# arcsinh stays numpy's (math.asinh rounds differently), converted back to a Python float.
-# Every other type (arrays, intervals, balls) goes through the numpy ufuncs.
+# Python floats take math.sqrt in _evaluate (correctly rounded like np.sqrt, and stays a Python
+# float); arcsinh stays numpy's (math.asinh rounds differently), converted back to a Python
+# float. Every other type (arrays, intervals, balls) goes through the numpy ufuncs.
 def _arcsinh(x):
     return float(np.arcsinh(x)) if type(x) is float else np.arcsinh(x)
 

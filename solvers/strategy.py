@@ -35,6 +35,7 @@ import yaml
 
 from .certify import krawczyk
 from .continuation import ContinuationOptions, solve_dk_robust, solve_ik_robust
+from .linalg import filled
 from .newton import NewtonOptions, NewtonStatus, newton
 from .problem import input_names, make_system, rigid_guess, unknown_names, validate
 from .robot import Robot, load_robot
@@ -227,12 +228,12 @@ class Strategy:
         valid, message = validate(robot, self.problem, X)  # message: "" on valid rows
         N = robot.n_cables
         n = 2 * N + (N if self.problem == "ik" else robot.pose_dim)  # len(unknown_names(...))
-        x = _filled((K, n), np.nan)
-        status = _filled(K, "failed", object)
-        guess = _filled(K, "", object)
+        x = filled((K, n), np.nan)
+        status = filled(K, "failed", object)
+        guess = filled(K, "", object)
         calls = np.zeros(K, dtype=np.int32)
         iters = np.zeros(K, dtype=np.int32)
-        residual = _filled(K, np.nan)
+        residual = filled(K, np.nan)
         time_us = np.zeros(K)
         solved = np.zeros(K, dtype=bool)
         newton_status = np.zeros(K, dtype=np.int8)
@@ -308,9 +309,3 @@ class Strategy:
     def inputs(self, robot: Robot | None = None) -> list[str]:
         return input_names(self.make_robot() if robot is None else robot, self.problem)
 
-
-def _filled(shape, value, dtype=float) -> np.ndarray:
-    """``np.full(shape, value, dtype)`` at about half its cost (small arrays: single solves)."""
-    out = np.empty(shape, dtype=dtype)
-    out.fill(value)
-    return out

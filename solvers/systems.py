@@ -30,7 +30,7 @@ import numpy as np
 from . import cable
 from .guesses import rigid_forces
 from .interval import Interval
-from .linalg import cramer2, cramer3, matmul_rows, solve_small
+from .linalg import cramer2, cramer3, filled, matmul_rows, solve_small
 from .robot import G, Robot
 from .validate import barycentric
 
@@ -135,9 +135,7 @@ def _col(x, K):
     """Broadcast a scalar or (K,) parameter to a (K, 1) column."""
     x = np.asarray(x, dtype=float)
     if x.ndim == 0:
-        out = np.empty((K, 1))  # np.full at half its cost (single problems)
-        out.fill(x)
-        return out
+        return filled((K, 1), x)
     x = x.reshape(-1, 1)
     return x if len(x) == K else np.broadcast_to(x, (K, 1))
 

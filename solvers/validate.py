@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .linalg import matmul_rows
+from .linalg import filled, matmul_rows
 from .robot import Robot
 
 __all__ = ["validate_ik", "validate_dk", "barycentric"]
@@ -39,16 +39,10 @@ def _first_message(checks: list[tuple[np.ndarray, str]]) -> tuple[np.ndarray, np
         texts += [text] if isinstance(text, str) else text
     masks = np.concatenate([m.reshape(len(m), -1) for m in masks], axis=1)
     bad = masks.any(axis=1)
-    message = _no_messages(len(masks))
+    message = filled(len(masks), "", object)
     if np.count_nonzero(bad):
         message[bad] = np.array(texts, dtype=object)[masks[bad].argmax(axis=1)]
     return ~bad, message
-
-
-def _no_messages(K: int) -> np.ndarray:
-    message = np.empty(K, dtype=object)
-    message.fill("")
-    return message
 
 
 @functools.cache
@@ -63,7 +57,7 @@ def _plane_messages(N: int, planar: bool) -> list[str]:
 def validate_ik(robot: Robot, pose: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Valid rows (K,) and messages (K,) for IK inputs ``pose`` (K, pose_dim), ``M`` (K,)."""
     if len(pose) == 1 and _valid1_ik(robot, pose, float(M[0])):
-        return np.ones(1, dtype=bool), _no_messages(1)
+        return np.ones(1, dtype=bool), filled(1, "", object)
     finite = np.isfinite(pose).all(axis=1)
     finite &= np.isfinite(M)
     safe = pose if np.count_nonzero(finite) == len(finite) else np.where(finite[:, None], pose, -1.0)
