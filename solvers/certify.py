@@ -32,6 +32,10 @@ n = p + 2N.
   system). The data w, EA and M enter as exact reals: 1/EA and M g are enclosed, not rounded. A
   finite enclosure of J(X) also proves F smooth on X (every denominator of the formulas, e.g.
   Fx^2, T_A, T_B and the DK's h, is bounded away from 0 on X, so sign(Fx) is constant there).
+  Where a chunk is in the range of :mod:`solvers.catenary_bounds` (admissible rows, narrow
+  boxes: the usual case), the catenary's F(x) (IK) and J(X) (IK and DK) come from there: the
+  same formulas and midpoints, with one relative bound per chunk for most sub-expressions
+  instead of an array of radii per operation (about a third of the array passes).
 - Y is the exact product, never formed, of the float factors of the block elimination of the
   Newton step: per cable the 2x2 block [b c; e f] = d(r_h, r_v)/d(Fx, Fz) of Jm has the
   approximate inverse [P Q; R S] (its adjugate), and
@@ -93,6 +97,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import cable
+from .catenary_bounds import box_jacobian, point_residual
 from .interval import Ball, Interval, U
 from .robot import G
 from .systems import DKSystem, IKSystem, System
@@ -250,13 +255,18 @@ def _ik_parts(system: IKSystem, rows, X, R, point: bool = True) -> _Parts:
     L0, Fx, Fz = X[:N], X[N:2 * N], X[2 * N:]
     box = Ball.box(L0, R[:N]), Ball.box(Fx, R[N:2 * N]), Ball.box(Fz, R[2 * N:])
     if point:
-        rh, rv = cable.residual(Ball(L0), Ball(Fx), Ball(Fz), h, v, w, EA)
+        bound = point_residual(L0, Fx, Fz, h, v, w.m, EA.m)
+        if bound is None:  # outside its range: ball arithmetic
+            rh, rv = cable.residual(Ball(L0), Ball(Fx), Ball(Fz), h, v, w, EA)
+        else:
+            rh, rv = (Ball(*b) for b in bound)
         eq_h, eq_v = _dot_exact(Fx, nT), Ball(Fz).sum(axis=0) + MG
     else:
         rh, rv = cable.residual(*box, h, v, w, EA)
         eq_h, eq_v = (box[1] * nT).sum(axis=1), box[2].sum(axis=0) + MG
     fm, fr = _residual_rows(rh, rv, eq_h, eq_v)
-    (a, b, c), (d, e, f) = cable.jacobian(*box, w, EA)
+    jac = box_jacobian(L0, Fx, Fz, R[:N], R[N:2 * N], R[2 * N:], w.m, EA.m)
+    (a, b, c), (d, e, f) = cable.jacobian(*box, w, EA) if jac is None else jac
     H, hr, vr = slice(0, N), slice(0, N), slice(N, 2 * N)
     blocks = _cable_blocks(N, p, ((b, c), (e, f))) + [
         _Block(hr, H, a, True), _Block(vr, H, d, True),
@@ -297,7 +307,8 @@ def _dk_parts(system: DKSystem, rows, X, R, point: bool = True) -> _Parts:
         rh, rv = cable.residual(L0, fxb, fzb, h1, v1, w, EA)
         eq_h, eq_v = (n1 * fxb).sum(axis=1), fzb.sum(axis=0) + MG
     fm, fr = _residual_rows(rh, rv, eq_h, eq_v)
-    (_, b, c), (_, e, f) = cable.jacobian(L0, fxb, fzb, w, EA)
+    jac = box_jacobian(L0, Fx, Fz, None, R[p:p + N], R[p + N:], w.m, EA.m)
+    (_, b, c), (_, e, f) = cable.jacobian(L0, fxb, fzb, w, EA) if jac is None else jac
     eh = slice(2 * N, 2 * N + ph)
     minus_n = Ball(-np.swapaxes(n1.m, 0, 1), np.swapaxes(n1.r, 0, 1))  # (N, ph, k)
     blocks = _cable_blocks(N, p, ((b, c), (e, f))) + [

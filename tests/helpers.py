@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import mpmath
 import numpy as np
 
 from solvers.robot import Robot
@@ -49,3 +50,13 @@ def random_masses(robot: Robot, n: int, rng: np.random.Generator) -> np.ndarray:
 
 def _area(A: np.ndarray) -> float:
     return 0.5 * abs((A[1, 0] - A[0, 0]) * (A[2, 1] - A[0, 1]) - (A[2, 0] - A[0, 0]) * (A[1, 1] - A[0, 1]))
+
+
+def catenary_mp(L0, Fx, Fz, w, EA, dps=60):
+    """(h, v) (m) of the catenary in the naive textbook form, evaluated with ``dps`` significant
+    digits from the exact values of the floats given (mpmath numbers)."""
+    with mpmath.workdps(dps):
+        L0, Fx, Fz, w, EA = (mpmath.mpf(a) for a in (L0, Fx, Fz, w, EA))
+        h = Fx * L0 / EA + Fx / w * (mpmath.asinh(Fz / Fx) - mpmath.asinh((Fz - w * L0) / Fx))
+        v = Fz * L0 / EA - w * L0**2 / (2 * EA) + (mpmath.sqrt(Fx**2 + Fz**2) - mpmath.sqrt(Fx**2 + (Fz - w * L0) ** 2)) / w
+        return h, v

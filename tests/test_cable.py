@@ -6,6 +6,8 @@ import pytest
 
 from solvers import cable
 
+from helpers import catenary_mp
+
 W = 0.079 * 9.81
 EA = 100e9 * np.pi * 0.002**2
 
@@ -29,20 +31,11 @@ def _random_points(rng, n=400):
     return L0, Fx, Fz
 
 
-def _model_mp(L0, Fx, Fz, w, EA, dps=60):
-    """The catenary in the naive textbook form, evaluated with 60 significant digits."""
-    with mpmath.workdps(dps):
-        L0, Fx, Fz, w, EA = (mpmath.mpf(a) for a in (L0, Fx, Fz, w, EA))
-        h = Fx * L0 / EA + Fx / w * (mpmath.asinh(Fz / Fx) - mpmath.asinh((Fz - w * L0) / Fx))
-        v = Fz * L0 / EA - w * L0**2 / (2 * EA) + (mpmath.sqrt(Fx**2 + Fz**2) - mpmath.sqrt(Fx**2 + (Fz - w * L0) ** 2)) / w
-        return h, v
-
-
 @pytest.mark.parametrize("regime", REGIMES)
 def test_stable_forms_match_high_precision(regime):
     L0, Fx, Fz, w, ea = REGIMES[regime]
     r_h, r_v = cable.residual(L0, Fx, Fz, 0.0, 0.0, w, ea)
-    h, v = _model_mp(L0, Fx, Fz, w, ea)
+    h, v = catenary_mp(L0, Fx, Fz, w, ea)
     assert r_h == pytest.approx(float(h), rel=1e-12, abs=1e-14 * L0)
     assert r_v == pytest.approx(float(v), rel=1e-12, abs=1e-14 * L0)
 
@@ -58,8 +51,8 @@ def _jac_mp(L0, Fx, Fz, w, ea):
             dn = list(up)
             up[j] += step
             dn[j] -= step
-            hp, vp = _model_mp(*up, w, ea, dps=60)
-            hm, vm = _model_mp(*dn, w, ea, dps=60)
+            hp, vp = catenary_mp(*up, w, ea, dps=60)
+            hm, vm = catenary_mp(*dn, w, ea, dps=60)
             out[0, j] = float((hp - hm) / (2 * step))
             out[1, j] = float((vp - vm) / (2 * step))
     return out
