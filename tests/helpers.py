@@ -2,11 +2,23 @@
 
 from __future__ import annotations
 
+import functools
+
 import mpmath
 import numpy as np
+import pytest
 
+from solvers import load_robot, solve_dk, solve_ik
 from solvers.robot import Robot
+from solvers.systems import DKSystem, IKSystem
 from solvers.validate import barycentric
+
+LD = np.longdouble
+#: references that need a wider format than binary64 (x87 extended on x86-64 Linux)
+needs_long_double = pytest.mark.skipif(np.finfo(LD).nmant < 63, reason="np.longdouble is binary64 here")
+#: the robots and problems the certificate's tests run over, and their box radius
+CASES = [("cdpr31", "ik"), ("cdpr31", "dk"), ("cdpr21", "ik"), ("cdpr21", "dk")]
+EPS = 1e-8
 
 
 def random_poses(robot: Robot, n: int, rng: np.random.Generator, plane_distance: float = 0.05) -> np.ndarray:
@@ -60,3 +72,19 @@ def catenary_mp(L0, Fx, Fz, w, EA, dps=60):
         h = Fx * L0 / EA + Fx / w * (mpmath.asinh(Fz / Fx) - mpmath.asinh((Fz - w * L0) / Fx))
         v = Fz * L0 / EA - w * L0**2 / (2 * EA) + (mpmath.sqrt(Fx**2 + Fz**2) - mpmath.sqrt(Fx**2 + (Fz - w * L0) ** 2)) / w
         return h, v
+
+
+@functools.lru_cache(maxsize=None)
+def converged_roots(robot_name: str, problem: str, n: int = 400):
+    """A system and its converged roots (solve_* without certification) at random problems."""
+    robot = load_robot(robot_name)
+    rng = np.random.default_rng(2024 + len(robot_name) + (problem == "dk"))
+    pose, M = random_poses(robot, n, rng), random_masses(robot, n, rng)
+    ik = solve_ik(robot, pose, M, certify=False)
+    ok = ik.status == "ok"
+    if problem == "ik":
+        return IKSystem(robot, pose[ok], M[ok]), ik.x[ok]
+    L0, M = ik.x[ok, :robot.n_cables], M[ok]
+    dk = solve_dk(robot, L0, M, certify=False)
+    ok = dk.status == "ok"
+    return DKSystem(robot, L0[ok], M[ok]), dk.x[ok]

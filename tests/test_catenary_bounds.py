@@ -12,8 +12,7 @@ from solvers import cable
 from solvers.catenary_bounds import box_jacobian, point_residual
 from solvers.interval import Ball
 
-from helpers import catenary_mp
-from test_certify import CASES, EPS, LD, _roots, needs_long_double
+from helpers import CASES, EPS, LD, catenary_mp, converged_roots, needs_long_double
 
 N = 3
 #: w (N/m) and EA (N) per problem: dyneema- and nylon-like cables, very stiff, very soft, nearly rigid
@@ -117,7 +116,7 @@ def test_the_certificates_are_those_of_ball_arithmetic(robot_name, problem, monk
     """The cheap bounds certify what ball arithmetic certifies (down to boxes 1e-12 x the
     unknowns' scales), and a chunk outside their range (a non-admissible row) falls back to
     ball arithmetic without losing the others."""
-    system, x = _roots(robot_name, problem)
+    system, x = converged_roots(robot_name, problem)
     fast = {eps: certify.krawczyk(system, x, eps) for eps in (EPS, 1e-12)}
     assert fast[EPS].all()
     bad = x.copy()

@@ -4,8 +4,6 @@ References are evaluated in x87 extended precision (np.longdouble, 64-bit signif
 the points themselves, so "inside the enclosure" tests the exact values up to ~1e-19 relative.
 """
 
-import functools
-
 import mpmath
 import numpy as np
 import pytest
@@ -13,32 +11,9 @@ import pytest
 from solvers import load_cable, load_robot, solve_dk, solve_ik
 from solvers.certify import _fp_environment_ok, _krawczyk_dense, enclosures, krawczyk
 from solvers.interval import ASINH_ULPS, RHO_MIN, Ball, concatenate
-from solvers.systems import DKSystem, IKSystem
+from solvers.systems import DKSystem
 
-from helpers import random_masses, random_poses
-
-LD = np.longdouble
-#: the references need a wider format than binary64 (x87 extended on x86-64 Linux)
-needs_long_double = pytest.mark.skipif(np.finfo(LD).nmant < 63, reason="np.longdouble is binary64 here")
-CASES = [("cdpr31", "ik"), ("cdpr31", "dk"), ("cdpr21", "ik"), ("cdpr21", "dk")]
-EPS = 1e-8
-
-
-@functools.lru_cache(maxsize=None)
-def _roots(robot_name: str, problem: str, n: int = 400):
-    """A system and its converged roots (solve_* without certification) at random problems."""
-    robot = load_robot(robot_name)
-    rng = np.random.default_rng(2024 + len(robot_name) + (problem == "dk"))
-    pose, M = random_poses(robot, n, rng), random_masses(robot, n, rng)
-    ik = solve_ik(robot, pose, M, certify=False)
-    ok = ik.status == "ok"
-    if problem == "ik":
-        return IKSystem(robot, pose[ok], M[ok]), ik.x[ok]
-    L0, M = ik.x[ok, :robot.n_cables], M[ok]
-    dk = solve_dk(robot, L0, M, certify=False)
-    ok = dk.status == "ok"
-    return DKSystem(robot, L0[ok], M[ok]), dk.x[ok]
-
+from helpers import CASES, EPS, LD, converged_roots, needs_long_double, random_masses, random_poses
 
 def test_floating_point_environment_is_what_the_bounds_assume():
     assert _fp_environment_ok()
@@ -46,7 +21,7 @@ def test_floating_point_environment_is_what_the_bounds_assume():
 
 @pytest.mark.parametrize("robot_name, problem", CASES)
 def test_converged_roots_are_certified(robot_name, problem):
-    system, x = _roots(robot_name, problem)
+    system, x = converged_roots(robot_name, problem)
     assert len(x) > 300
     assert krawczyk(system, x, EPS).all()
     # single thread and odd chunks give the same answer; the generic dense path agrees
@@ -56,7 +31,7 @@ def test_converged_roots_are_certified(robot_name, problem):
 
 @pytest.mark.parametrize("robot_name, problem", CASES)
 def test_perturbed_points_are_not_certified(robot_name, problem):
-    system, x = _roots(robot_name, problem)
+    system, x = converged_roots(robot_name, problem)
     rng = np.random.default_rng(1)
     assert not krawczyk(system, x * (1 + 1e-5), EPS).any()
     sign = rng.choice([-1.0, 1.0], x.shape)
@@ -65,7 +40,7 @@ def test_perturbed_points_are_not_certified(robot_name, problem):
 
 @pytest.mark.parametrize("robot_name, problem", CASES)
 def test_a_box_too_small_for_the_rounding_errors_is_not_certified(robot_name, problem):
-    system, x = _roots(robot_name, problem)
+    system, x = converged_roots(robot_name, problem)
     assert not krawczyk(system, x, 1e-17).any()
 
 
@@ -74,7 +49,7 @@ def test_no_positive_eps_no_certificate(robot_name, problem):
     """eps <= 0 (or NaN) gives no box: a negative radius flips the signs of |E| r and Jr r in
     the bound, which then passed on some rows, perturbed ones included (3-1 IK and DK, 2-1
     IK: up to 11 of these 2500 at eps = -0.1)."""
-    system, x = _roots(robot_name, problem, 2500)
+    system, x = converged_roots(robot_name, problem, 2500)
     for eps in (-0.1, -1e-2, -1e-3, 0.0, np.nan):
         assert not krawczyk(system, x, eps).any()
         assert not krawczyk(system, x * (1 + 1e-3), eps).any()
@@ -84,7 +59,7 @@ def test_no_positive_eps_no_certificate(robot_name, problem):
 def test_the_test_sees_the_jacobians_variation_over_wide_boxes(robot_name, problem):
     """Boxes of 10 % (and more) of the unknowns' scale: J varies too much over them for the
     Krawczyk operator to contract (a test that ignored the width of J(X) would pass them)."""
-    system, x = _roots(robot_name, problem)
+    system, x = converged_roots(robot_name, problem)
     assert not krawczyk(system, x, 0.1).any()
     assert not krawczyk(system, x, 1.0).any()
     assert krawczyk(system, x, 1e-6).all()
@@ -96,7 +71,7 @@ def test_a_bad_preconditioner_is_measured_not_trusted(robot_name, problem, monke
     Y F(x) is."""
     import solvers.certify as certify
 
-    system, x = _roots(robot_name, problem)
+    system, x = converged_roots(robot_name, problem)
     head_rows, inverses, lapack = certify._head_rows, certify._cable_inverses, certify._lapack_inverse
     for name, bad in (("_head_rows", lambda *a: 2.0 * head_rows(*a)),  # Y's rows of H doubled
                       ("_cable_inverses", lambda *a: tuple(2.0 * q for q in inverses(*a)))):  # P, Q, R, S
@@ -160,7 +135,7 @@ def test_structured_products_agree_with_dense_ones(robot_name, problem):
     blocks is numpy's dense product up to rounding."""
     import solvers.certify as certify
 
-    system, x = _roots(robot_name, problem, 2500)
+    system, x = converged_roots(robot_name, problem, 2500)
     rng = np.random.default_rng(11)
     rel = rng.choice([0.0, 1e-10, 1e-9, 3e-9, 3e-8, 1e-7, 1e-3], len(x))  # not eps: T / r ~ 1
     xp = x * (1 + rel[:, None] * rng.choice([-1.0, 1.0], x.shape))
@@ -212,7 +187,7 @@ def test_taut_inextensible_cables_are_certified(monkeypatch):
 
 @pytest.mark.parametrize("robot_name, problem", CASES)
 def test_nonfinite_rows_are_not_certified_and_leave_the_others_alone(robot_name, problem):
-    system, x = _roots(robot_name, problem)
+    system, x = converged_roots(robot_name, problem)
     x = x[:100].copy()
     system = system.take(np.arange(100))
     x[3, 1] = np.nan
@@ -241,7 +216,7 @@ def _inside_f64(ref, m, r):
 @pytest.mark.parametrize("robot_name, problem", CASES)
 @pytest.mark.parametrize("rel", [1e-9, 1e-6, 1e-3])
 def test_enclosures_contain_residual_and_jacobian_values(robot_name, problem, rel):
-    system, x = _roots(robot_name, problem)
+    system, x = converged_roots(robot_name, problem)
     rng = np.random.default_rng(int(-np.log10(rel)))
     K = 120
     system = system.take(np.arange(K))
@@ -267,7 +242,7 @@ def test_enclosures_contain_residual_and_jacobian_values(robot_name, problem, re
 
 def test_the_structured_jacobian_has_the_systems_sparsity():
     for robot_name, problem in CASES:
-        system, x = _roots(robot_name, problem)
+        system, x = converged_roots(robot_name, problem)
         system, x = system.take(np.arange(20)), x[:20]
         _, (Jm, Jr) = enclosures(system, x, 1e-8 * np.abs(x))
         J = system.jacobian(x)
