@@ -97,7 +97,6 @@ class _Chain(NamedTuple):
     their bounds: ``e_*`` relative (scalars), ``E_c`` absolute (N, k)."""
     wl: np.ndarray
     c: np.ndarray
-    fx2: np.ndarray
     ta: np.ndarray
     tatb: np.ndarray
     sum_t: np.ndarray
@@ -186,7 +185,7 @@ def _chain(L0, Fx, Fz, RL, Rx, Rz, w, EA, e_max: float) -> _Chain | None:
     e_d = _grow(e_z, 2 * ASINH_ULPS)
     if not e_d <= e_max:  # the largest of the chain's bounds (also NaN)
         return None
-    return _Chain(wl, c, fx2, ta, tatb, sum_t, fs, d_asinh, 1.0 / EA, E_c,
+    return _Chain(wl, c, ta, tatb, sum_t, fs, d_asinh, 1.0 / EA, E_c,
                   e_L, e_x, e_wl, e_ta, e_tatb, e_sum_t, e_fs, e_d)
 
 

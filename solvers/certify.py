@@ -253,7 +253,10 @@ def _ik_parts(system: IKSystem, rows, X, R, point: bool = True) -> _Parts:
     nT = _batch_last(np.swapaxes(system.n[rows], 1, 2))  # (ph, N, k)
     w, EA, MG = _material(system, rows)
     L0, Fx, Fz = X[:N], X[N:2 * N], X[2 * N:]
-    box = Ball.box(L0, R[:N]), Ball.box(Fx, R[N:2 * N]), Ball.box(Fz, R[2 * N:])
+
+    def box() -> tuple[Ball, Ball, Ball]:  # balls, where catenary_bounds is not used
+        return Ball.box(L0, R[:N]), Ball.box(Fx, R[N:2 * N]), Ball.box(Fz, R[2 * N:])
+
     if point:
         bound = point_residual(L0, Fx, Fz, h, v, w.m, EA.m)
         if bound is None:  # outside its range: ball arithmetic
@@ -262,11 +265,12 @@ def _ik_parts(system: IKSystem, rows, X, R, point: bool = True) -> _Parts:
             rh, rv = (Ball(*b) for b in bound)
         eq_h, eq_v = _dot_exact(Fx, nT), Ball(Fz).sum(axis=0) + MG
     else:
-        rh, rv = cable.residual(*box, h, v, w, EA)
-        eq_h, eq_v = (box[1] * nT).sum(axis=1), box[2].sum(axis=0) + MG
+        L0b, Fxb, Fzb = box()
+        rh, rv = cable.residual(L0b, Fxb, Fzb, h, v, w, EA)
+        eq_h, eq_v = (Fxb * nT).sum(axis=1), Fzb.sum(axis=0) + MG
     fm, fr = _residual_rows(rh, rv, eq_h, eq_v)
     jac = box_jacobian(L0, Fx, Fz, R[:N], R[N:2 * N], R[2 * N:], w.m, EA.m)
-    (a, b, c), (d, e, f) = cable.jacobian(*box, w, EA) if jac is None else jac
+    (a, b, c), (d, e, f) = cable.jacobian(*box(), w, EA) if jac is None else jac
     H, hr, vr = slice(0, N), slice(0, N), slice(N, 2 * N)
     blocks = _cable_blocks(N, p, ((b, c), (e, f))) + [
         _Block(hr, H, a, True), _Block(vr, H, d, True),

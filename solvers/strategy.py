@@ -308,4 +308,3 @@ class Strategy:
 
     def inputs(self, robot: Robot | None = None) -> list[str]:
         return input_names(self.make_robot() if robot is None else robot, self.problem)
-
